@@ -303,13 +303,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.check:
         current = OUT_PATH.read_text() if OUT_PATH.exists() else ""
         if current != text:
-            print(f"{OUT_PATH.relative_to(ROOT)} is stale: run python tools/gen_samples.py",
-                  file=sys.stderr)
+            print(f"{OUT_PATH} is stale: run python tools/gen_samples.py", file=sys.stderr)
             return 1
-        print(f"{OUT_PATH.relative_to(ROOT)} is up to date")
+        print(f"{OUT_PATH} is up to date")
         return 0
     OUT_PATH.write_text(text)
-    print(f"wrote {OUT_PATH.relative_to(ROOT)}")
+    print(f"wrote {OUT_PATH}")
     return 0
 
 
