@@ -36,8 +36,11 @@ generating"). Steps:
    For n <= 8 there is no Morton step: the order *is* the permutation (a Morton walk over <= 8
    points scattered over the whole disc gives no locality to speak of).
 
-Deterministic: a fixed seed per n through ``numpy.random.default_rng`` (no global state, no time),
-element-wise numpy only (no BLAS reductions whose order could vary), literals rounded to 7 decimals.
+Deterministic, also across machines: a fixed seed per n through ``numpy.random.default_rng``
+(PCG64: the same stream everywhere; no global state, no time), and only IEEE correctly rounded
+operations (+ - * / sqrt, min/max; no trig, pow, hypot or BLAS, whose last bits vary between
+libm/SIMD builds) -- necessary because the relaxation is chaotic: a 1e-13 change of the start
+gives a different (equally good) set. Literals are rounded to 7 decimals.
 """
 
 from __future__ import annotations
@@ -59,11 +62,44 @@ GROUP = 8
 DECIMALS = 7
 
 
+# (cos, sin) of k * 40 degrees as literals: libm/SIMD trig may differ by an ulp between machines,
+# and the relaxation amplifies any difference into a different set (breaking --check).
+_COS_SIN_40 = (
+    (1.0, 0.0),
+    (0.766044443118978, 0.6427876096865393),
+    (0.17364817766693041, 0.984807753012208),
+    (-0.4999999999999998, 0.8660254037844387),
+    (-0.9396926207859083, 0.3420201433256689),
+    (-0.9396926207859084, -0.34202014332566866),
+    (-0.5000000000000004, -0.8660254037844384),
+    (0.17364817766692997, -0.9848077530122081),
+    (0.7660444431189778, -0.6427876096865396),
+)
+
+
 def rotations(n_rot: int = N_ROT) -> np.ndarray:
     """(n_rot, 2, 2) counter-clockwise rotation matrices by multiples of 360/n_rot degrees."""
-    a = np.arange(n_rot) * (2.0 * math.pi / n_rot)
-    c, s = np.cos(a), np.sin(a)
+    if n_rot == 9:
+        cs = np.array(_COS_SIN_40)
+    elif n_rot == 1:
+        cs = np.array([[1.0, 0.0]])
+    else:  # not used for the shipped data
+        a = np.arange(n_rot) * (2.0 * math.pi / n_rot)
+        cs = np.stack([np.cos(a), np.sin(a)], -1)
+    c, s = cs[:, 0], cs[:, 1]
     return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def _norm(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    # sqrt of +,*: IEEE correctly rounded everywhere, unlike hypot (bit-reproducible output).
+    return np.sqrt(x * x + y * y)
+
+
+def _pow2k(r: np.ndarray, k: int) -> np.ndarray:
+    """r ** (2 ** k) by squaring (exact IEEE ops only, unlike pow)."""
+    for _ in range(k):
+        r = r * r
+    return r
 
 
 def rotate(points: np.ndarray, rot: np.ndarray) -> np.ndarray:
@@ -81,7 +117,7 @@ def union(points: np.ndarray, n_rot: int = N_ROT) -> np.ndarray:
 def min_distance(points: np.ndarray) -> float:
     """Smallest pairwise distance of a point set (no symmetry assumed)."""
     p = np.asarray(points, dtype=np.float64)
-    d = np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1])
+    d = _norm(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1])
     d[np.diag_indices(len(p))] = np.inf
     return float(d.min())
 
@@ -90,7 +126,7 @@ def _pair_geometry(x: np.ndarray, rot: np.ndarray):
     """V[i, r, j] = x_i - R_r x_j and its length; the (i, 0, i) self pairs are +inf."""
     y = rotate(x, rot)  # (r, n, 2)
     v = x[:, None, None, :] - y[None, :, :, :]
-    d = np.hypot(v[..., 0], v[..., 1])
+    d = _norm(v[..., 0], v[..., 1])
     idx = np.arange(len(x))
     d[idx, 0, idx] = np.inf
     return v, d
@@ -99,23 +135,25 @@ def _pair_geometry(x: np.ndarray, rot: np.ndarray):
 def _union_min(x: np.ndarray, rot: np.ndarray) -> tuple[float, float]:
     """(min pair distance of the union, min rim-mirror distance 2 (1 - |x|))."""
     _, d = _pair_geometry(x, rot)
-    return float(d.min()), float((2.0 * (1.0 - np.hypot(x[:, 0], x[:, 1]))).min())
+    return float(d.min()), float((2.0 * (1.0 - _norm(x[:, 0], x[:, 1]))).min())
 
 
 def _best_candidate(n: int, rot: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     pts = np.zeros((0, 2))
     for _ in range(n):
         k = 32 * (len(pts) + 1)
-        r = np.sqrt(rng.random(k))  # sqrt: uniform by area
-        a = rng.random(k) * (2.0 * math.pi)
-        cand = np.stack([r * np.cos(a), r * np.sin(a)], -1)
+        # Uniform by area through rejection from the square (no trig: reproducible bits).
+        cand = rng.random((2 * k, 2)) * 2.0 - 1.0
+        r = _norm(cand[:, 0], cand[:, 1])
+        cand, r = cand[r < 1.0][:k], r[r < 1.0][:k]
         score = 2.0 * (1.0 - r)  # rim wall
         if len(rot) > 1:  # a candidate's own orbit
             own = rotate(cand, rot[1:])
-            score = np.minimum(score, np.hypot(*(cand[None] - own).transpose(2, 0, 1)).min(0))
+            diff = cand[None] - own
+            score = np.minimum(score, _norm(diff[..., 0], diff[..., 1]).min(0))
         if len(pts):
             u = union(pts, len(rot))
-            dd = np.hypot(cand[:, None, 0] - u[None, :, 0], cand[:, None, 1] - u[None, :, 1])
+            dd = _norm(cand[:, None, 0] - u[None, :, 0], cand[:, None, 1] - u[None, :, 1])
             score = np.minimum(score, dd.min(1))
         pts = np.concatenate([pts, cand[np.argmax(score)][None]])
     return pts
@@ -126,22 +164,23 @@ def _relax(x: np.ndarray, rot: np.ndarray, iters: int) -> tuple[np.ndarray, floa
     best, best_score = x.copy(), min(_union_min(x, rot))
     for it in range(iters):
         t = it / max(iters - 1, 1)
-        p = 8.0 + 56.0 * t  # anneal: from smooth spreading to pushing only the closest pairs
+        k = 3 + min(3, 4 * it // iters)  # p = 8, 16, 32, 64: from smooth spreading to
+        # pushing only the closest pairs
         lr = 0.05 * (1.0 - t) + 0.002
         v, d = _pair_geometry(x, rot)
-        radius = np.hypot(x[:, 0], x[:, 1])
+        radius = _norm(x[:, 0], x[:, 1])
         b = 2.0 * (1.0 - radius)
         m = min(d.min(), b.min())
         # -dE/dx_i: by the rotation symmetry, twice the sum over the "i" side of every (i, r, j)
-        w = (m / d) ** p / d**2
+        w = _pow2k(m / d, k) / (d * d)
         push = 2.0 * (w[..., None] * v).sum(axis=(1, 2))
-        wb = (m / np.maximum(b, 1e-12)) ** p / np.maximum(b, 1e-12)
+        wb = _pow2k(m / np.maximum(b, 1e-12), k) / np.maximum(b, 1e-12)
         push -= (2.0 * wb / np.maximum(radius, 1e-12))[:, None] * x
-        norm = np.hypot(push[:, 0], push[:, 1]).max()
+        norm = _norm(push[:, 0], push[:, 1]).max()
         if norm > 0:
             x = x + (lr * m / norm) * push
         # Keep strictly inside the disc even if a step overshoots the wall.
-        radius = np.hypot(x[:, 0], x[:, 1])
+        radius = _norm(x[:, 0], x[:, 1])
         x = x * np.minimum(1.0, 0.999 / np.maximum(radius, 1e-12))[:, None]
         score = min(_union_min(x, rot))
         if score > best_score:
