@@ -19,7 +19,15 @@ from typing import Any
 
 from .core.camera import Camera, CameraError
 from .core.settings import PARAMS, PRESETS, SCHEMA, Param, Settings, SettingsError
-from .exr import AO_COMBINED_PASS, AO_PASS, ExrError, check_output_path, read_exr, write_exr
+from .exr import (
+    AO_COMBINED_PASS,
+    AO_PASS,
+    ExrError,
+    check_output_path,
+    read_exr,
+    same_file,
+    write_exr,
+)
 
 PROG = "vaopp"
 
@@ -253,9 +261,12 @@ def cmd_apply(args: argparse.Namespace) -> int:
     _, apply_vao, input_error = _core_api()
     settings = settings_from_args(args)
     check_output_path(args.output, args.input)
-    if args.stats and os.path.abspath(args.stats) in (os.path.abspath(args.input),
-                                                      os.path.abspath(args.output)):
-        raise CliError(f"--stats {args.stats}: must differ from the input and output")
+    if args.stats:
+        if any(same_file(args.stats, p) for p in (args.input, args.output)):
+            raise CliError(f"--stats {args.stats}: must differ from the input and output")
+        folder = os.path.dirname(os.path.abspath(args.stats))
+        if not os.path.isdir(folder):
+            raise CliError(f"--stats {args.stats}: folder {folder} does not exist")
     cli_camera = Camera.from_json(args.camera) if args.camera else None
     image = read_exr(args.input)
     layers = image.depth_layers(args.view_layer)
@@ -289,15 +300,22 @@ def cmd_apply(args: argparse.Namespace) -> int:
         if cli_camera is not None:
             image.set_camera(cam, ly.view if image.views else None)
         per_layer.append({"layer": ly.name, "view": ly.view, **stats})
-    write_exr(image, args.output)
     backends = sorted({s["backend"] for s in per_layer})
     total = sum(s["seconds"]["total"] for s in per_layer)
+    stats_tmp = None
     if args.stats:
         summary = {"input": os.path.abspath(args.input), "output": os.path.abspath(args.output),
                    "backend": backends[0] if len(backends) == 1 else backends,
                    "seconds": {"total": total}, "samples_per_pixel": _mean_spp(per_layer),
                    "settings": settings.as_dict(), "layers": per_layer}
-        _write_json(args.stats, summary)
+        stats_tmp = _write_json_tmp(args.stats, summary)
+    try:
+        write_exr(image, args.output)
+        if stats_tmp:  # both outputs or neither
+            os.replace(stats_tmp, args.stats)
+    finally:
+        if stats_tmp and os.path.exists(stats_tmp):
+            os.remove(stats_tmp)
     if not args.quiet:
         notes = sorted({s["decisions"]["backend"] for s in per_layer
                         if "backend" in s["decisions"]})
@@ -306,18 +324,20 @@ def cmd_apply(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_json(path: str, data: dict) -> None:
-    tmp = f"{path}.tmp{os.getpid()}"
+def _write_json_tmp(path: str, data: dict) -> str:
+    """Write JSON next to ``path`` under a temporary name; the caller renames it into place."""
+    tmp = os.path.join(os.path.dirname(os.path.abspath(path)),
+                       f".{os.path.basename(path)}.tmp{os.getpid()}")
     try:
         with open(tmp, "w") as f:
             json.dump(data, f, indent=2, sort_keys=True, allow_nan=False)
             f.write("\n")
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise CliError(f"--stats {path}: cannot write: {exc.strerror or exc}") from exc
-    finally:
+    except (OSError, ValueError) as exc:
         if os.path.exists(tmp):
             os.remove(tmp)
+        raise CliError(f"--stats {path}: cannot write: {getattr(exc, 'strerror', None) or exc}"
+                       ) from exc
+    return tmp
 
 
 def main(argv: list[str] | None = None) -> int:
