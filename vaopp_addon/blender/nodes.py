@@ -9,8 +9,7 @@ A custom group node (CompositorNodeCustomGroup) with one inner node group per vi
 for the 5.x compositor (node groups, ShaderNodeMix) and the 4.x one (CompositorNodeMixRGB).
 """
 
-from __future__ import annotations
-
+# No "from __future__ import annotations": bpy evaluates property annotations itself.
 import bpy
 import numpy as np
 from bpy.props import StringProperty

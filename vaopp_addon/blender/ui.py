@@ -6,8 +6,7 @@ presets Very Low ... Ultra from the core's PRESETS, plus user presets through Ad
 The property lists are generated from the schema, so a new parameter shows up on its own.
 """
 
-from __future__ import annotations
-
+# No "from __future__ import annotations": bpy evaluates property annotations itself.
 import bpy
 from bl_operators.presets import AddPresetBase
 from bpy.props import EnumProperty
@@ -127,6 +126,9 @@ class VAOPP_MT_presets(Menu):
         Menu.draw_preset(self, context)
 
 
+_PRESET_ITEMS = [(k, PRESET_LABELS[k], f"Quality {v.get('quality')}") for k, v in PRESETS.items()]
+
+
 class VAOPP_OT_factory_preset(Operator):
     """Apply a factory VAO++ quality preset (sample count)"""
 
@@ -134,8 +136,7 @@ class VAOPP_OT_factory_preset(Operator):
     bl_label = "VAO++ Factory Preset"
     bl_options = {"REGISTER", "UNDO"}
 
-    preset: EnumProperty(items=[(k, PRESET_LABELS[k], f"Quality {v.get('quality')}")
-                                for k, v in PRESETS.items()])
+    preset: EnumProperty(items=_PRESET_ITEMS)
 
     def execute(self, context):
         _apply_preset(context.scene, context.view_layer, PRESETS[self.preset])

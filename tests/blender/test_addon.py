@@ -1,0 +1,148 @@
+"""The extension inside real headless Blender: packaging, properties, presets, panels, and
+enable -> disable -> enable. No renders here (see test_render.py)."""
+
+import zipfile
+
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from vaopp_addon.core.settings import PRESETS, SCHEMA, Settings  # noqa: E402
+
+pytestmark = pytest.mark.blender
+
+
+def test_zip_holds_the_addon_and_no_dev_files(ext_zip):
+    names = zipfile.ZipFile(ext_zip).namelist()
+    assert "blender_manifest.toml" in names and "__init__.py" in names
+    assert "vaopp_addon/blender/render.py" in names
+    assert "vaopp_addon/core/pipeline.py" in names
+    assert any(n.startswith("shaders/") for n in names)
+    for bad in ("tests/", "tools/", "docs/", "demo_scenes/", ".venv", ".git", "__pycache__",
+                "dist/", "out/"):
+        assert not any(n.startswith(bad) or f"/{bad}" in n for n in names), bad
+
+
+def test_properties_are_generated_from_the_schema(scene):
+    vl = scene.view_layers[0]
+    for p in SCHEMA:
+        owner = vl.vaopp if p.group == "artistic" else scene.vaopp
+        rna = owner.bl_rna.properties[p.name]
+        assert rna.description == p.why
+        if p.kind == "float":
+            assert rna.hard_min == pytest.approx(p.min) and rna.hard_max == pytest.approx(p.max)
+            assert rna.default == pytest.approx(p.default)
+            if p.unit == "m":
+                assert rna.unit == "LENGTH"
+        if p.kind == "int" and p.choices:
+            assert [i.identifier for i in rna.enum_items] == [str(c) for c in p.choices]
+        if p.kind == "color":
+            assert rna.subtype == "COLOR"
+        assert rna.is_animatable
+    # Quality on the scene, artistic on the view layer: nothing in both places.
+    assert "quality" not in vl.vaopp.bl_rna.properties
+    assert "radius" not in scene.vaopp.bl_rna.properties
+
+
+def test_settings_from_view_layer_is_the_one_conversion(scene, addon):
+    vl = scene.view_layers[0]
+    conv = addon.vaopp_addon.blender.props.settings_from_view_layer
+    got, want = conv(vl).as_dict(), Settings().as_dict()
+    assert got.keys() == want.keys()
+    for k, v in want.items():  # Blender stores floats as float32
+        assert got[k] == (pytest.approx(v, rel=1e-6) if isinstance(v, (float, tuple)) else v), k
+    vl.vaopp.radius = 2.5
+    vl.vaopp.tint = (0.2, 0.1, 0.0)
+    scene.vaopp.quality = "32"
+    scene.vaopp.culling = "GREEDY"
+    s = conv(vl)
+    assert (s.radius, s.quality, s.culling) == (2.5, 32, "GREEDY")
+    assert s.tint == pytest.approx((0.2, 0.1, 0.0))
+
+
+def test_settings_animate_per_frame(scene, addon):
+    vl = scene.view_layers[0]
+    # Blender cannot build this path from the nested group (path_from_id refuses), but
+    # animation through the scene's path works, as for Cycles' own view layer settings.
+    path = f'view_layers["{vl.name}"].vaopp.radius'
+    vl.vaopp.radius = 1.0
+    scene.keyframe_insert(path, frame=1)
+    vl.vaopp.radius = 3.0
+    scene.keyframe_insert(path, frame=10)
+    conv = addon.vaopp_addon.blender.props.settings_from_view_layer
+    scene.frame_set(1)
+    assert conv(vl).radius == pytest.approx(1.0)
+    scene.frame_set(10)
+    assert conv(vl).radius == pytest.approx(3.0)
+
+
+def test_switching_on_enables_exactly_the_needed_passes(scene):
+    vl = scene.view_layers[0]
+    vl.use_pass_z = vl.use_pass_normal = False
+    assert not vl.use_pass_ambient_occlusion
+    bpy.ops.vaopp.toggle()
+    assert vl.vaopp.enabled and vl.use_pass_z and vl.use_pass_normal
+    assert not vl.use_pass_ambient_occlusion and not vl.use_pass_mist
+    bpy.ops.vaopp.toggle()
+    assert not vl.vaopp.enabled
+    # Scripts use the property directly: the passes follow there too.
+    vl.use_pass_z = False
+    vl.vaopp.enabled = True
+    assert vl.use_pass_z
+
+
+def test_factory_and_user_presets(scene, tmp_path):
+    for key, values in PRESETS.items():
+        bpy.ops.vaopp.factory_preset(preset=key)
+        assert int(scene.vaopp.quality) == values["quality"]
+    scene.vaopp.quality = "8"
+    scene.view_layers[0].vaopp.radius = 4.0
+    assert bpy.ops.vaopp.add_preset(name="MyLook") == {"FINISHED"}
+    path = bpy.utils.preset_find("MyLook", "vaopp")
+    assert path, "the user preset file was not written"
+    scene.vaopp.quality = "64"
+    scene.view_layers[0].vaopp.radius = 1.0
+    bpy.ops.script.execute_preset(filepath=path, menu_idname="VAOPP_MT_presets")
+    assert scene.vaopp.quality == "8"
+    assert scene.view_layers[0].vaopp.radius == pytest.approx(4.0)
+
+
+def test_panels_and_node_are_registered(addon):
+    for name in ("VAOPP_PT_view_layer", "VAOPP_PT_render", "VAOPP_MT_presets"):
+        assert hasattr(bpy.types, name), name
+    assert bpy.types.VAOPP_PT_view_layer.bl_context == "view_layer"
+    assert bpy.types.VAOPP_PT_render.bl_context == "render"
+    assert bpy.types.Node.bl_rna_get_subclass_py("CompositorNodeVAOPP") is not None
+
+
+def _footprint():
+    """Everything the add-on puts into Blender: handlers, classes, properties, menu callbacks."""
+    handlers = sorted(
+        (name, f.__module__) for name in ("render_init", "render_post", "render_write",
+                                          "render_complete", "render_cancel", "load_post",
+                                          "frame_change_post", "depsgraph_update_post")
+        for f in getattr(bpy.app.handlers, name) if "vaopp" in (f.__module__ or ""))
+    classes = sorted(n for n in dir(bpy.types) if n.startswith("VAOPP"))
+    if bpy.types.Node.bl_rna_get_subclass_py("CompositorNodeVAOPP") is not None:
+        classes.append("CompositorNodeVAOPP")
+    props = (hasattr(bpy.types.ViewLayer, "vaopp"), hasattr(bpy.types.Scene, "vaopp"))
+    menu = [f for f in getattr(bpy.types.NODE_MT_add, "_dyn_ui_initialize", lambda: [])()
+            if "vaopp" in (getattr(f, "__module__", "") or "")]
+    return handlers, classes, props, len(menu)
+
+
+def test_enable_disable_enable_leaves_nothing_behind(addon):
+    import addon_utils
+
+    on = _footprint()
+    assert on[0] and on[1] and on[2] == (True, True) and on[3] == 1
+    name = addon.__name__
+    addon_utils.disable(name)
+    assert not addon_utils.check(name)[1]
+    assert _footprint() == ([], [], (False, False), 0)
+    addon_utils.enable(name)
+    assert addon_utils.check(name)[1]
+    assert _footprint() == on
+    addon_utils.disable(name)
+    addon_utils.enable(name)
+    assert _footprint() == on
