@@ -1,0 +1,87 @@
+// Pass 1: per-pixel view-space normal and the depth the sample loop reads.
+// Out: xyz = unit view normal facing the camera (kernel.prepare_normals), w = depth where valid,
+// OPEN_DEPTH elsewhere (kernel.read_depth_buffer's interior). Inputs: depth_tx (R32F raw depth),
+// ray_tx, and with HAS_NORMAL normal_tx (world-space Normal pass, RGBA32F).
+
+#ifdef ORTHO
+#  define IS_ORTHO true
+#else
+#  define IS_ORTHO false
+#endif
+
+bool depth_at(ivec2 q, out float z)
+{
+  if (q.x < 0 || q.y < 0 || q.x >= P.width || q.y >= P.height) {
+    return false;
+  }
+  z = texelFetch(depth_tx, q, 0).r;
+  return is_valid_depth(z);
+}
+
+// One axis of kernel.reconstruct_normals.side_diff: the side (+1 or -1) whose depth continues
+// the surface best; returns false when neither side has a valid neighbour.
+bool side_diff(ivec2 px, ivec2 step, float z0, vec3 p0, out vec3 d)
+{
+  float zf, zff, zb, zbb;
+  bool hf = depth_at(px + step, zf);
+  bool hb = depth_at(px - step, zb);
+  bool hff = depth_at(px + 2 * step, zff);
+  bool hbb = depth_at(px - 2 * step, zbb);
+  // Extrapolation error of each side; one-pixel difference * 4 when the second is missing.
+  float ef = hf ? (hff ? abs(2.0 * zf - zff - z0) : abs(zf - z0) * 4.0) : 0.0;
+  float eb = hb ? (hbb ? abs(2.0 * zb - zbb - z0) : abs(zb - z0) * 4.0) : 0.0;
+  bool use_f;
+  if (hf && hb) {
+    use_f = ef <= eb;
+  }
+  else {
+    use_f = hf;  // numpy: a missing side's error is inf
+  }
+  if (use_f) {
+    d = view_position(ray_tx, px + step, zf, IS_ORTHO) - p0;
+  }
+  else {
+    d = p0 - view_position(ray_tx, px - step, zb, IS_ORTHO);
+  }
+  return hf || hb;
+}
+
+vec3 reconstruct_normals(ivec2 px, float z0, vec3 p0, vec3 view)
+{
+  vec3 dx, dy;
+  bool okx = side_diff(px, ivec2(1, 0), z0, p0, dx);  // toward +column (right)
+  bool oky = side_diff(px, ivec2(0, 1), z0, p0, dy);  // toward +row (down)
+  vec3 n = cross(dx, dy);
+  float ln = sqrt(n.x * n.x + n.y * n.y + n.z * n.z);
+  bool ok = okx && oky && ln > 0.0 && is_finite(ln);
+  n = ok ? n / ln : -view;
+  return orient_normals(n, view);
+}
+
+vec4 pass_main(ivec2 px)
+{
+  float z0 = texelFetch(depth_tx, px, 0).r;
+  if (!is_valid_depth(z0)) {
+    return vec4(0.0, 0.0, -1.0, OPEN_DEPTH);
+  }
+  vec3 p0 = view_position(ray_tx, px, z0, IS_ORTHO);
+  vec3 view = view_dirs(p0, IS_ORTHO);
+#ifdef HAS_NORMAL
+  // camera.normals_to_view: n_view = n_world @ R (R camera-to-world rotation), z flipped.
+  vec3 nw = texelFetch(normal_tx, px, 0).xyz;
+  vec3 nv = vec3(nw.x * P.r00 + nw.y * P.r10 + nw.z * P.r20,
+                 nw.x * P.r01 + nw.y * P.r11 + nw.z * P.r21,
+                 -(nw.x * P.r02 + nw.y * P.r12 + nw.z * P.r22));
+  float ln = sqrt(nv.x * nv.x + nv.y * nv.y + nv.z * nv.z);
+  vec3 n;
+  if (is_finite(ln) && ln > 1e-3) {
+    n = nv / ln;
+  }
+  else {
+    n = reconstruct_normals(px, z0, p0, view);
+  }
+  return vec4(orient_normals(n, view), z0);
+#else
+  return vec4(reconstruct_normals(px, z0, p0, view), z0);
+#endif
+}

@@ -1,0 +1,64 @@
+"""Access to Blender's ``gpu`` module: lazy import, headless initialisation, availability.
+
+Nothing here imports bpy or gpu at module import time, so ``vaopp_addon.gpu`` can be imported
+(and report "unavailable") in any Python, including one without bpy.
+"""
+
+from __future__ import annotations
+
+_STATE: dict[str, object] = {}
+
+
+class GPUUnavailableError(RuntimeError):
+    """No usable GPU context (no bpy, bpy 4.x in background mode, or initialisation failed)."""
+
+
+def _init() -> object:
+    """Import ``gpu`` and make sure a context exists; return the module or raise."""
+    if "module" in _STATE:
+        return _STATE["module"]
+    if "error" in _STATE:
+        raise GPUUnavailableError(str(_STATE["error"]))
+    try:
+        import bpy  # noqa: F401  (gpu is only importable once bpy is loaded)
+        import gpu
+    except ImportError as exc:
+        _STATE["error"] = f"Blender's gpu module is not importable ({exc.name or exc}): install bpy"
+        raise GPUUnavailableError(str(_STATE["error"])) from exc
+    try:
+        gpu.platform.renderer_get()  # raises when no context exists yet
+    except SystemError:
+        init = getattr(gpu, "init", None)
+        if init is None:
+            # bpy 4.x has no gpu.init: its gpu module is unusable in background mode.
+            _STATE["error"] = ("Blender's gpu module has no context in background mode and this "
+                               "Blender has no gpu.init (needs bpy 5.x); use the numpy backend")
+            raise GPUUnavailableError(str(_STATE["error"])) from None
+        try:
+            init()
+            gpu.platform.renderer_get()
+        except SystemError as exc:
+            _STATE["error"] = f"gpu.init() failed: {exc}"
+            raise GPUUnavailableError(str(_STATE["error"])) from exc
+    _STATE["module"] = gpu
+    return gpu
+
+
+def get_gpu():
+    """The initialised ``gpu`` module; raises GPUUnavailableError with a one-line reason."""
+    return _init()
+
+
+def gpu_available() -> tuple[bool, str]:
+    """(True, renderer string) when the GPU path can run here, else (False, reason)."""
+    try:
+        _init()
+    except GPUUnavailableError as exc:
+        return False, str(exc)
+    return True, renderer()
+
+
+def renderer() -> str:
+    """The GL renderer string, e.g. 'llvmpipe (LLVM 15.0.6, 256 bits)'."""
+    gpu = _init()
+    return str(gpu.platform.renderer_get())
