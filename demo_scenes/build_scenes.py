@@ -299,9 +299,10 @@ def _stereo(c: _Ctx) -> None:
     c.cylinder("Pipe", (0.8, 1.9, 1.5), 0.06, 3.0, wall)
     c.camera((1.2, -2.6, 1.4), (-0.3, 1.0, 0.6), lens=28.0, clip_end=50.0)
     cam = c.scene.camera.data
-    # Parallel eyes: each eye is the centre camera moved by half the interocular distance.
-    cam.stereo.convergence_mode = "PARALLEL"
+    # Off-axis eyes (Blender's default mode): each eye is moved and its frustum shifted.
+    cam.stereo.convergence_mode = "OFFAXIS"
     cam.stereo.interocular_distance = 0.065
+    cam.stereo.convergence_distance = 3.0
     c.scene.render.use_multiview = True
     c.scene.render.views_format = "STEREO_3D"
     c.light("SUN", (2, -3, 6), 3.0)
