@@ -2,6 +2,7 @@
 
 import io
 import json
+import os
 import subprocess
 import sys
 
@@ -176,6 +177,9 @@ def test_apply_end_to_end(tmp_path, capsys, multipart):
     assert layer["seconds"]["total"] == pytest.approx(s["seconds"]["total"])
     assert s["settings"]["backend"] == "NUMPY"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.exr", "out.exr", "stats.json"]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert dst.stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's 0600
 
 
 def test_camera_json_view_layer_and_quiet(tmp_path, capsys):
@@ -226,6 +230,7 @@ def test_auto_backend_reports_gpu_failure(tmp_path, capsys, monkeypatch):
         raise RuntimeError("no GPU context in background mode")
 
     monkeypatch.setattr(cli, "_gpu_backend", lambda: broken_gpu)
+    monkeypatch.setattr(cli, "_gpu_auto_veto", lambda: None)
     src = write_scene(tmp_path / "in.exr")
     stats = tmp_path / "s.json"
     rc, _, err = run(["apply", src, "-o", tmp_path / "o.exr", "--stats", stats], capsys)
@@ -250,9 +255,21 @@ def test_gpu_backend_used_when_it_works(tmp_path, capsys, monkeypatch):
         return res
 
     monkeypatch.setattr(cli, "_gpu_backend", lambda: fake_gpu)
+    monkeypatch.setattr(cli, "_gpu_auto_veto", lambda: None)  # as on a hardware GPU
     src = write_scene(tmp_path / "in.exr")
     rc, _, err = run(["apply", src, "-o", tmp_path / "o.exr"], capsys)
     assert rc == 0 and calls == [(H, W)] and "backend gpu" in err
+
+
+def test_auto_skips_software_gpu(tmp_path, capsys, monkeypatch):
+    import vaopp_addon.gpu as gpu_pkg
+
+    monkeypatch.setattr(gpu_pkg, "gpu_available",
+                        lambda: (True, "llvmpipe (LLVM 15.0.6, 256 bits)"), raising=False)
+    monkeypatch.setattr(cli, "_gpu_backend", lambda: pytest.fail("auto ran the software GPU"))
+    src = write_scene(tmp_path / "in.exr")
+    rc, _, err = run(["apply", src, "-o", tmp_path / "o.exr"], capsys)
+    assert rc == 0 and "backend numpy (gpu is a software renderer, llvmpipe" in err
 
 
 def test_progress_bar_only_on_a_tty():
@@ -359,3 +376,12 @@ def test_module_entry_point_exit_codes(tmp_path):
                        capture_output=True, text=True,
                        cwd=cli.__file__.rsplit("/vaopp_addon/", 1)[0], timeout=120)
     assert p.returncode == 0 and "--no-adaptive" in p.stdout and "--backend" in p.stdout
+
+
+def test_probe_noise_silenced_then_restored(capfd):
+    with cli._silenced_fds():
+        os.write(1, b"EGL noise\n")
+        os.write(2, b"Vulkan noise\n")
+    os.write(2, b"after\n")
+    out, err = capfd.readouterr()
+    assert (out, err) == ("", "after\n")

@@ -11,6 +11,7 @@ Errors an artist can cause (bad file, bad camera, bad value) print one line
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -206,6 +207,43 @@ def _gpu_backend():
     return compute_vao_gpu
 
 
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
+
+
+@contextlib.contextmanager
+def _silenced_fds():
+    """Blender's C code prints EGL/Vulkan probing noise straight to fds 1 and 2 while the GPU
+    context is made; in auto mode the outcome is reported in one line instead."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        for fd, copy in zip((1, 2), saved, strict=True):
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
+def _gpu_auto_veto() -> str | None:
+    """Why auto should not use the GPU here, or None. A software OpenGL (Mesa llvmpipe) runs
+    the GLSL path on the CPU: measured 2.5 s vs numpy's 1.2 s at 1920x1080 on 2 cores."""
+    try:
+        from .gpu import gpu_available
+    except ImportError as exc:
+        return f"gpu not available: {exc}"
+    with _silenced_fds():
+        ok, info = gpu_available()
+    if not ok:
+        return f"gpu not available: {info}"
+    if any(k in info.lower() for k in SOFTWARE_RENDERERS):
+        return f"gpu is a software renderer, {info}; --backend gpu forces it"
+    return None
+
+
 def run_layer(layer, camera: Camera, settings: Settings, progress: Progress, state: dict):
     """compute_vao for one layer on the chosen backend. ``state['gpu_failed']`` remembers
     why the GPU did not run in auto mode, so later layers don't retry it."""
@@ -217,6 +255,10 @@ def run_layer(layer, camera: Camera, settings: Settings, progress: Progress, sta
     kw = dict(normal=normal, color=color, progress=progress)
     backend = settings.backend
     note = None
+    if backend == "AUTO" and "gpu_failed" not in state:
+        veto = _gpu_auto_veto()
+        if veto:
+            state["gpu_failed"] = veto
     if backend in ("GPU", "AUTO") and "gpu_failed" not in state:
         try:
             fn = _gpu_backend()

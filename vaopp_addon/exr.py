@@ -422,6 +422,10 @@ def write_exr(image: ExrImage, path: str | os.PathLike, *, allow_overwrite_input
                 raise ExrError(f"{path}: write failed ({out.geterror().strip() or 'unknown'})")
         if not out.close():
             raise ExrError(f"{path}: write failed ({out.geterror().strip() or 'unknown'})")
+        # mkstemp makes the file 0600; give the output the mode a plain open() would.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except OSError as exc:
         raise ExrError(f"{path}: cannot write: {exc.strerror or exc}") from exc
