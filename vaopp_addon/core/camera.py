@@ -206,13 +206,29 @@ def view_positions(depth: np.ndarray, camera: Camera) -> np.ndarray:
     return out
 
 
+def view_positions_at(depth_c: np.ndarray, rows: np.ndarray, cols: np.ndarray, width: int,
+                      height: int, camera: Camera) -> np.ndarray:
+    """N x 3 float32 view-space positions of the pixels (rows, cols) with depths depth_c."""
+    fx, fy, cx, cy = camera.intrinsics(width, height)
+    z = depth_c.astype(np.float32, copy=False)
+    ox = ((cols + 0.5 - cx) / fx).astype(np.float32)
+    oy = ((cy - (rows + 0.5)) / fy).astype(np.float32)
+    if not camera.is_ortho:
+        ox = ox * z
+        oy = oy * z
+    return np.stack([ox, oy, z], axis=-1)
+
+
 def normals_to_view(normal_world: np.ndarray, camera: Camera) -> np.ndarray:
-    """World-space Normal pass (H x W x 3) to view space (x right, y up, z forward), float32.
+    """World-space normals (..., 3) to view space (x right, y up, z forward), float32.
 
     Blender camera space = R^T * world (R the camera rotation), with -z forward; we flip z.
     """
     r = camera.rotation().astype(np.float32)
     n = normal_world.astype(np.float32, copy=False)
-    cam = n @ r  # row vectors: (R^T n)^T = n^T R
-    cam[..., 2] *= -1.0
-    return cam
+    # (R^T n)_j = sum_i n_i R_ij; written out (a BLAS call on N x 3 is slower and threads).
+    out = np.empty(n.shape, np.float32)
+    for j, sign in ((0, 1.0), (1, 1.0), (2, -1.0)):
+        out[..., j] = (n[..., 0] * (sign * r[0, j]) + n[..., 1] * (sign * r[1, j])
+                       + n[..., 2] * (sign * r[2, j]))
+    return out

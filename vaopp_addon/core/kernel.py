@@ -25,6 +25,11 @@ MIN_RADIUS_FLOOR_PX = 1e-3  # the sub-pixel cutoff never goes below this (keeps 
 F32 = np.float32
 
 
+def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot product over the last axis of (..., 3) arrays (3x faster than np.sum(a * b, -1))."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 def is_valid_depth(depth: np.ndarray) -> np.ndarray:
     """Mask of pixels with a usable depth (finite, positive, not background)."""
     with np.errstate(invalid="ignore"):
@@ -82,8 +87,10 @@ def reconstruct_normals(pos: np.ndarray, valid: np.ndarray, ortho: bool) -> np.n
 
     dx, okx = side_diff(1)  # toward +column (right)
     dy, oky = side_diff(0)  # toward +row (down)
-    n = np.cross(dx, dy).astype(np.float32)
-    ln = np.sqrt(np.sum(n * n, axis=-1))
+    with np.errstate(over="ignore", invalid="ignore"):
+        # Huge depth steps can overflow |n|^2 in float32: such pixels fail `ok` below.
+        n = np.cross(dx, dy).astype(np.float32)
+        ln = np.sqrt(dot3(n, n))
     ok = okx & oky & valid & (ln > 0) & np.isfinite(ln)
     view = _view_dirs(pos, ortho)
     n = np.where(ok[..., None], n / np.where(ok, ln, 1)[..., None], -view)
@@ -91,40 +98,40 @@ def reconstruct_normals(pos: np.ndarray, valid: np.ndarray, ortho: bool) -> np.n
 
 
 def _view_dirs(pos: np.ndarray, ortho: bool) -> np.ndarray:
-    """Unit vectors from the camera toward each point (ortho: +z)."""
+    """Unit vectors from the camera toward each point (ortho: +z); any shape (..., 3)."""
     if ortho:
         v = np.zeros_like(pos)
         v[..., 2] = 1
         return v
-    ln = np.sqrt(np.sum(pos * pos, axis=-1, keepdims=True))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        v = pos / ln
-    bad = ~np.isfinite(v).all(axis=-1, keepdims=True)
-    return np.where(bad, np.array([0, 0, 1], np.float32), v).astype(np.float32)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        # Valid pixels have z >= DEPTH_MIN, so ln > 0; invalid ones are masked by the callers.
+        return (pos * (F32(1) / np.sqrt(dot3(pos, pos)))[..., None]).astype(F32, copy=False)
 
 
 def orient_normals(n: np.ndarray, view: np.ndarray) -> np.ndarray:
     """Flip normals that face away from the camera (back faces, flipped meshes)."""
-    facing = np.sum(n * view, axis=-1, keepdims=True)
-    return np.where(facing > 0, -n, n).astype(np.float32)
+    with np.errstate(invalid="ignore"):
+        flip = dot3(n, view) > 0
+    return np.where(flip[..., None], -n, n).astype(np.float32, copy=False)
 
 
-def prepare_normals(normal_view: np.ndarray | None, pos: np.ndarray, valid: np.ndarray,
-                    ortho: bool) -> tuple[np.ndarray, int]:
-    """Unit view-space normals for every valid pixel: the pass where it is usable, reconstructed
-    from depth where it is missing, NaN or (near) zero. Returns (normals, reconstructed count)."""
-    if normal_view is None:
-        return reconstruct_normals(pos, valid, ortho), int(valid.sum())
-    n = normal_view.astype(np.float32, copy=False)
+def prepare_normals(normal_c: np.ndarray | None, pos_c: np.ndarray, ortho: bool,
+                    reconstruct) -> tuple[np.ndarray, int]:
+    """Unit view-space normals (N x 3) for the valid pixels: the pass where it is usable,
+    reconstructed from depth where it is missing, NaN or (near) zero. ``reconstruct()`` returns
+    the reconstructed normals of the same pixels (computed only when needed).
+    Returns (normals, number reconstructed)."""
+    if normal_c is None:
+        return reconstruct(), len(pos_c)
+    n = normal_c.astype(np.float32, copy=False)
     with np.errstate(invalid="ignore", over="ignore"):
-        ln = np.sqrt(np.sum(n * n, axis=-1))
-    usable = np.isfinite(ln) & (ln > 1e-3) & valid
-    bad = valid & ~usable
-    nn = np.where(usable[..., None], n / np.where(usable, ln, 1)[..., None], 0).astype(np.float32)
-    if bad.any():
-        rec = reconstruct_normals(pos, valid, ortho)
-        nn = np.where(bad[..., None], rec, nn)
-    return orient_normals(nn, _view_dirs(pos, ortho)), int(bad.sum())
+        ln = np.sqrt(dot3(n, n))
+    usable = np.isfinite(ln) & (ln > 1e-3)
+    nn = np.where(usable[:, None], n / np.where(usable, ln, 1)[:, None], 0).astype(np.float32)
+    n_bad = int(len(usable) - usable.sum())
+    if n_bad:
+        nn = np.where(usable[:, None], nn, reconstruct())
+    return orient_normals(nn, _view_dirs(pos_c, ortho)), n_bad
 
 
 def tangent_sphere(p: np.ndarray, n: np.ndarray, radius: float, fy: float, max_radius_px: float,
@@ -166,6 +173,17 @@ def adaptive_sample_count(r_px: np.ndarray, quality: int, min_radius_px: float) 
         steps = np.floor(np.log2(np.maximum(ratio, F32(1)))).astype(np.int32)
     count = lo * (2 ** np.minimum(steps, 5))
     return np.minimum(count, quality).astype(np.int32)
+
+
+EPS32 = float(np.finfo(np.float32).eps)
+
+
+def depth_tolerance(cz: np.ndarray, inv_rs: np.ndarray) -> np.ndarray:
+    """Rounding allowance (in Rs units) added to (D - Cz) / Rs. Without it an open plane seen
+    at a grazing angle reads ~1e-6 occluded (float32 rounding of D, Cz and of where the snapped
+    ray crosses the disc, magnified by the steep depth gradient), which Presence (slope -> inf at
+    AO = 1) turns into ~1e-3. 1e-3 Rs (0.5 mm for a 1 m Radius) is far below visible detail."""
+    return F32(8 * EPS32) * cz * inv_rs + F32(1e-3)
 
 
 def thickness_falloff(t: np.ndarray, thickness: float) -> np.ndarray:

@@ -17,12 +17,12 @@ from typing import Any
 import numpy as np
 
 from . import kernel as K
-from .camera import Camera, CameraError, normals_to_view, view_positions
+from .camera import Camera, CameraError, normals_to_view, view_positions, view_positions_at
 from .samples import rotated_sets
 from .settings import Settings
 
 F32 = np.float32
-CHUNK = 8192  # pixels per work item: ~30 float32 temporaries of this size stay in L2
+CHUNK = 32768  # pixels per work item: large enough to amortise numpy's per-call overhead
 CULL_BLOCK = 8  # pre-pass resolution (1/8), reduced once more to 1/16 (the paper's layout)
 CULL_SAMPLES = 8  # the pre-pass quality (paper: "8 samples")
 CULL_OPEN = 1.0 - 1e-5  # a pre-pass pixel with visibility above this saw no occlusion at all
@@ -107,8 +107,7 @@ def _make_frame(depth, valid, pos_c, nrm_c, camera, s: Settings) -> _Frame:
     i = np.arange(h + 2, dtype=np.float64)
     rxpad = ((j - 0.5 - cx) / fx).astype(F32)
     rypad = ((cy - (i - 0.5)) / fy).astype(F32)
-    gpad = (1.0 / np.sqrt(1.0 + rypad[:, None].astype(np.float64) ** 2
-                          + rxpad[None, :].astype(np.float64) ** 2)).astype(F32)
+    gpad = F32(1) / np.sqrt(F32(1) + rypad[:, None] ** 2 + rxpad[None, :] ** 2)
     max_px = s.max_radius_fraction * h
     c, rs = K.tangent_sphere(pos_c, nrm_c, s.radius, fy, max_px, ortho)
     return _Frame(w, h, fx, fy, cx, cy, ortho, dpad.ravel(), rxpad, rypad, gpad.ravel(), c, rs,
@@ -135,6 +134,7 @@ def vao_visibility(fr: _Frame, items: np.ndarray, samples: np.ndarray) -> np.nda
     inv_ru = F32(1) / ru
     inv_rv = F32(1) / rv
     inv_rs = F32(1) / rs
+    tol = K.depth_tolerance(cz, inv_rs)
     sum_free = np.zeros(len(items), F32)
     sum_pipe = np.zeros(len(items), F32)
     wp2 = fr.w + 2
@@ -149,7 +149,7 @@ def vao_visibility(fr: _Frame, items: np.ndarray, samples: np.ndarray) -> np.nda
         # Where the ray through that pixel centre crosses the disc plane, in Rs units.
         ssx = (fu + F32(0.5) - uc) * inv_ru
         ssy = (vc - (fv + F32(0.5))) * inv_rv
-        dz = (d - cz) * inv_rs
+        dz = (d - cz) * inv_rs + tol
         if fr.ortho:
             t, pipe = K.pipe_segment(ssx, ssy, None, None, None, dz, True)
         else:
@@ -173,7 +173,7 @@ def _run_groups(fr: _Frame, items: np.ndarray, classes: np.ndarray, counts: np.n
     out = np.ones(len(items), F32)
     if len(items) == 0:
         return out
-    key = counts.astype(np.int64) * 16 + classes
+    key = counts.astype(np.int16) * 16 + classes.astype(np.int16)  # int16: radix sort
     order = np.argsort(key, kind="stable")
     skey = key[order]
     bounds = np.flatnonzero(np.diff(skey)) + 1
@@ -271,6 +271,8 @@ def compute_vao(depth: Any, camera: Any, settings: Settings | dict | None = None
         if normal.shape[:2] != (h, w):
             raise InputError(f"normal is {normal.shape[1]}x{normal.shape[0]} but depth is {w}x{h}")
     lum = s.luminance
+    if lum == "OFF":
+        color = None  # never read (or even converted) when luminance sensitivity is off
     if color is not None:
         color = _as_float_image(color, "color", (3, 4))
         if color.shape[:2] != (h, w):
@@ -287,18 +289,27 @@ def compute_vao(depth: Any, camera: Any, settings: Settings | dict | None = None
 
     with ThreadPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, 8))) as pool:
         if n_valid and s.intensity > 0:
-            pos = view_positions(depth, camera)
-            nv = normals_to_view(normal, camera) if normal is not None else None
-            nrm, n_rec = K.prepare_normals(nv, pos, valid, camera.is_ortho)
+            flat = np.flatnonzero(valid)
+            rows, cols = np.divmod(flat, w)
+            pos_c = view_positions_at(depth.ravel()[flat], rows, cols, w, h, camera)
+
+            def reconstruct():
+                # Invalid depths become a finite stand-in; reconstruct_normals masks them anyway.
+                full = view_positions(np.where(valid, depth, F32(1)), camera)
+                return K.reconstruct_normals(full, valid, camera.is_ortho).reshape(-1, 3)[flat]
+
+            nv = (normals_to_view(normal.reshape(-1, 3)[flat], camera)
+                  if normal is not None else None)
+            nrm_c, n_rec = K.prepare_normals(nv, pos_c, camera.is_ortho, reconstruct)
             stages["normals_reconstructed"] = n_rec > 0
             decisions["normals"] = ("reconstructed from depth" if normal is None else
                                     f"from the Normal pass ({n_rec} pixels reconstructed)")
             t0 = lap("normals", t0)
 
             index_of = np.full((h, w), -1, np.int64)
-            index_of[valid] = np.arange(n_valid)
-            fr = _make_frame(depth, valid, pos[valid], nrm[valid], camera, s)
-            del pos, nrm
+            index_of.ravel()[flat] = np.arange(n_valid)
+            fr = _make_frame(depth, valid, pos_c, nrm_c, camera, s)
+            del pos_c, nrm_c
             fx, fy = fr.fx, fr.fy
             r_px = K.projected_radius_px(fr.c[:, 2], fr.rs, min(fx, fy), fr.ortho)
             cutoff = max(s.min_radius_px, K.MIN_RADIUS_FLOOR_PX)
@@ -338,9 +349,8 @@ def compute_vao(depth: Any, camera: Any, settings: Settings | dict | None = None
                 counts = np.where(culled_c, np.minimum(counts, s.culling_samples), counts)
             run = active & ~culled_c if culling == "GREEDY" else active
             items = np.flatnonzero(run)
-            rows, cols = np.nonzero(valid)
-            classes = ((rows[items] % 3) * 3 + (cols[items] % 3)).astype(np.int64)
-            cnt = counts[items].astype(np.int64)
+            classes = ((rows[items] % 3) * 3 + (cols[items] % 3)).astype(np.int16)
+            cnt = counts[items].astype(np.int16)
             total_samples = int(cnt.sum())
             vis = _run_groups(fr, items, classes, cnt, pool, progress, (0.0, 0.9))
             raw_c = np.ones(n_valid, F32)
