@@ -34,9 +34,8 @@ vec3 view_dirs(vec3 pos, bool ortho)
   if (ortho) {
     return vec3(0.0, 0.0, 1.0);
   }
-  float ln = sqrt(dot(pos, pos));
-  vec3 v = pos / ln;
-  return (is_finite(v.x) && is_finite(v.y) && is_finite(v.z)) ? v : vec3(0.0, 0.0, 1.0);
+  // Valid pixels have z >= DEPTH_MIN, so the length is > 0 (callers mask invalid ones).
+  return pos * (1.0 / sqrt(pos.x * pos.x + pos.y * pos.y + pos.z * pos.z));
 }
 
 vec3 orient_normals(vec3 n, vec3 view)
@@ -77,6 +76,13 @@ int adaptive_sample_count(float r_px, int quality, float min_radius_px)
   }
   int count = lo << min(steps, 5);
   return min(count, quality);
+}
+
+// kernel.depth_tolerance: rounding allowance (Rs units) added to (D - Cz) / Rs so an open plane
+// at a grazing angle stays exactly open.
+float depth_tolerance(float cz, float inv_rs)
+{
+  return DEPTH_TOL_EPS * cz * inv_rs + DEPTH_TOL_ABS;
 }
 
 float thickness_falloff(float t, float thickness)
@@ -188,6 +194,7 @@ float vao_visibility(sampler2D prep_tx, sampler2D ray_tx, sampler2D samples_tx, 
   float inv_ru = 1.0 / ru;
   float inv_rv = 1.0 / rv;
   float inv_rs = 1.0 / rs;
+  float tol = depth_tolerance(cz, inv_rs);
   float sum_free = 0.0;
   float sum_pipe = 0.0;
   for (int i = 0; i < n; i++) {
@@ -201,14 +208,13 @@ float vao_visibility(sampler2D prep_tx, sampler2D ray_tx, sampler2D samples_tx, 
     // Where the ray through that pixel centre crosses the disc plane, in Rs units.
     float ssx = (fu + 0.5 - uc) * inv_ru;
     float ssy = (vc - (fv + 0.5)) * inv_rv;
-    float dz = (d - cz) * inv_rs;
+    float dz = (d - cz) * inv_rs + tol;
 #ifdef ORTHO
     vec2 tp = pipe_segment(ssx, ssy, 0.0, 0.0, 1.0, dz, true);
 #else
     float rx = texelFetch(ray_tx, ivec2(iu, 0), 0).r;
     float ry = texelFetch(ray_tx, ivec2(iv, 0), 0).g;
-    // numpy evaluates g = 1/|(rx, ry, 1)| in float64 (pipeline._make_frame); float32 here
-    // differs by ~1 ulp, far inside the parity tolerance.
+    // pipeline._make_frame's gpad, in the same float32 order.
     float g = 1.0 / sqrt(1.0 + ry * ry + rx * rx);
     vec2 tp = pipe_segment(ssx, ssy, rx * g, ry * g, g, dz, false);
 #endif

@@ -39,7 +39,10 @@ PARAMS = ParamBlock(tuple(Field(n, "int") for n in _INTS) + tuple(Field(n, "floa
 def core_constants() -> tuple[tuple[str, float | int], ...]:
     """Numeric constants of the numpy core, generated into the GLSL (never copied by hand)."""
     return (("DEPTH_MIN", float(K.DEPTH_MIN)), ("DEPTH_BACKGROUND", float(K.DEPTH_BACKGROUND)),
-            ("OPEN_DEPTH", float(K.OPEN_DEPTH)), ("CULL_BLOCK", int(CP.CULL_BLOCK)),
+            ("OPEN_DEPTH", float(K.OPEN_DEPTH)),
+            # kernel.depth_tolerance's two terms, rounded to float32 as numpy does.
+            ("DEPTH_TOL_EPS", float(F32(8 * K.EPS32))), ("DEPTH_TOL_ABS", float(F32(1e-3))),
+            ("CULL_BLOCK", int(CP.CULL_BLOCK)),
             ("CULL_SAMPLES", int(CP.CULL_SAMPLES)), ("CULL_OPEN", float(CP.CULL_OPEN)))
 
 
@@ -263,13 +266,13 @@ def compute_vao_gpu(depth: Any, camera: Any, settings: Settings | dict | None = 
     if culling == "AUTO":
         if w * h >= CP.AUTO_CULL_MIN_PIXELS:
             culling = "CAREFUL"
-            decisions["culling"] = f"careful (auto: {w}x{h} >= {CP.AUTO_CULL_MIN_PIXELS} px)"
+            cull_decision = f"careful (auto: {w}x{h} >= {CP.AUTO_CULL_MIN_PIXELS} px)"
         else:
             culling = "OFF"
-            decisions["culling"] = (f"off (auto: {w}x{h} is below {CP.AUTO_CULL_MIN_PIXELS}"
-                                    " px, too small for the pre-pass to pay off)")
+            cull_decision = (f"off (auto: {w}x{h} is below {CP.AUTO_CULL_MIN_PIXELS}"
+                             " px, too small for the pre-pass to pay off)")
     else:
-        decisions["culling"] = culling.lower()
+        cull_decision = culling.lower()
     use_lum = False
     if s.luminance == "ON":
         use_lum = True
@@ -335,6 +338,7 @@ def compute_vao_gpu(depth: Any, camera: Any, settings: Settings | dict | None = 
                                 f"from the Normal pass ({n_rec} pixels reconstructed)")
         stages["culling"] = culling != "OFF"
         stages["adaptive"] = bool(s.adaptive)
+        decisions["culling"] = cull_decision
     if ran and culling != "OFF":
         cb = CP.CULL_BLOCK
         rows = np.minimum(np.arange(-(-h // cb)) * cb + cb // 2, h - 1)
