@@ -341,10 +341,29 @@ def compare_scene(bpy, scene, label: str, distance: float, args, work: Path, out
         backends.append(("vao_gpu", gpu[0]))
     for view in views:
         pv = per_view[view]
+        key = label + (f"/{view}" if view else "")
+        inputs = out / "inputs"
+        inputs.mkdir(exist_ok=True)
+        # Inputs and references for tools/fit_match_cycles.py (no re-rendering while fitting).
+        np.savez_compressed(
+            inputs / f"{_safe(key)}.npz", depth=pv["depth"], normal=pv["normal"], gt=pv["gt"],
+            mask=pv["mask"], eevee=images[view].get("EEVEE", np.zeros(0, np.float32)),
+            camera=json.dumps(pv["camera"].to_dict()), distance=distance, key=key)
         for method, fn in backends:
             for name, st in vao_variants(distance, args.quick):
+                args_ = (pv["depth"], pv["camera"], st)
+                kw = {"normal": pv["normal"], "color": pv["color"]}
+                if method == "vao_gpu":
+                    try:  # untimed first call: shader compilation is a one-off cost
+                        fn(*args_, **kw)
+                    except RuntimeError as exc:
+                        note = f"GPU path failed: {str(exc).splitlines()[0]}"
+                        _say(f"{key}: {note}")
+                        rows.append(Row(view=view, method=method, variant=name, samples=0,
+                                        seconds=0, note=note, **common))
+                        continue
                 t0 = time.perf_counter()
-                res = fn(pv["depth"], pv["camera"], st, normal=pv["normal"], color=pv["color"])
+                res = fn(*args_, **kw)
                 secs = time.perf_counter() - t0
                 spp = float(res.stats.get("samples_per_pixel", st.quality))
                 rows.append(_score(Row(view=view, method=method, variant=name, samples=spp,
@@ -575,7 +594,8 @@ def parse_args(argv):
     ap.add_argument("--grid-cycles-samples", type=int, default=4,
                     help="which Cycles sample count the picture grid shows")
     ap.add_argument("--no-eevee", dest="eevee", action="store_false")
-    ap.add_argument("--eevee-samples", type=int, default=16)
+    ap.add_argument("--eevee-samples", type=int, default=4,
+                    help="EEVEE render samples (each costs ~1.5 s at 96 x 54 on llvmpipe)")
     ap.add_argument("--no-gpu", dest="gpu", action="store_false")
     ap.add_argument("--quick", action="store_true", help="fewer VAO++ variants")
     args = ap.parse_args(argv)
