@@ -109,8 +109,12 @@ class VAOPP_CompositorNode(bpy.types.CompositorNodeCustomGroup):
         update=_on_layer)
 
     def init(self, context):
-        vl = getattr(context, "view_layer", None) or context.scene.view_layers[0]
-        self.view_layer = vl.name  # the update builds and assigns the inner group
+        ctx = context or bpy.context  # None when a script adds the node
+        vl = getattr(ctx, "view_layer", None)
+        if vl is None and getattr(ctx, "scene", None) is not None:
+            vl = ctx.scene.view_layers[0]
+        if vl is not None:
+            self.view_layer = vl.name  # the update builds and assigns the inner group
 
     def draw_buttons(self, context, layout):
         layout.prop_search(self, "view_layer", context.scene, "view_layers", text="")

@@ -146,9 +146,13 @@ def compositor_active(scene) -> bool:
     """True when Blender's written frame comes from a compositor node tree."""
     if not scene.render.use_compositing:
         return False
-    tree = getattr(scene, "compositing_node_group", None)  # 5.x: a node group
-    if tree is None and getattr(scene, "use_nodes", False):  # 4.x
-        tree = getattr(scene, "node_tree", None)
+    if hasattr(scene, "compositor_effects"):  # 5.3+: a stack of effects (node groups)
+        return any(e.enable_for_render and e.node_group is not None and len(e.node_group.nodes)
+                   for e in scene.compositor_effects)
+    if hasattr(bpy.types.Scene, "compositing_node_group") and bpy.app.version >= (5, 0, 0):
+        tree = scene.compositing_node_group  # 5.0-5.2
+    else:
+        tree = scene.node_tree if scene.use_nodes else None  # 4.x
     return tree is not None and len(tree.nodes) > 0
 
 
@@ -169,31 +173,46 @@ def precheck(scene, view_layer) -> str | None:
 
 
 # --- backend ------------------------------------------------------------------------------------
-def _gpu_compute():
-    """(compute_vao_gpu, None) when the GPU path can run here, else (None, reason)."""
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
+
+
+def _gpu_compute(auto: bool):
+    """(compute_vao_gpu, None) when the GPU path should run here, else (None, reason)."""
     if not _on_main_thread():
-        return None, "a GPU context exists only on Blender's main thread (this render runs " \
-                     "in a job thread)"
+        return None, ("a GPU context exists only on Blender's main thread (this render runs "
+                      "in a job thread)")
     try:
-        from .. import gpu as vgpu
-        fn = vgpu.compute_vao_gpu
-        from ..gpu.context import gpu_available
-    except (ImportError, AttributeError) as exc:
+        from ..gpu import compute_vao_gpu, gpu_available
+    except ImportError as exc:
         return None, f"the GPU path is not available in this build ({exc})"
-    ok, why = gpu_available()
-    return (fn, None) if ok else (None, why)
+    ok, info = gpu_available()
+    if not ok:
+        return None, info
+    if auto and any(k in info.lower() for k in SOFTWARE_RENDERERS):
+        # Software OpenGL runs the shaders on the CPU: slower than numpy (the CLI measured 2.5 s
+        # vs 1.2 s at 1080p on 2 cores). Backend GPU still forces it.
+        return None, f"the GPU is a software renderer ({info}); Backend GPU forces it"
+    return compute_vao_gpu, None
 
 
 def compute(depth, camera, settings, normal, color):
     """AO through the backend the settings ask for (Render > VAO++ > Backend)."""
     if settings.backend in ("AUTO", "GPU"):
-        fn, why = _gpu_compute()
+        auto = settings.backend == "AUTO"
+        fn, why = _gpu_compute(auto)
         if fn is not None:
-            return fn(depth, camera, settings, normal=normal, color=color)
-        if settings.backend == "GPU":
+            try:
+                return fn(depth, camera, settings, normal=normal, color=color)
+            except InputError:
+                raise
+            except RuntimeError as exc:  # no context / shader failure: said, never hidden
+                if not auto:
+                    raise VaoppError(f"backend GPU failed: {exc}") from exc
+                why = f"the GPU path failed ({exc})"
+        elif not auto:
             raise VaoppError(f"backend GPU is unavailable: {why}; set Render > VAO++ > Backend "
                              "to Auto or CPU")
-        _note_once("backend", f"using the numpy backend ({why})")
+        _note_once("backend", f"using the numpy backend: {why}")
     return compute_vao(depth, camera, settings, normal=normal, color=color)
 
 
@@ -419,7 +438,7 @@ def _write_ao_file(scene, path: str, results: list[LayerResult], view: str) -> N
         _note_once("ao-overwrite", f"{out} exists and Output > Overwrite is off: not written")
         return
     h, w = mine[0].ao.shape
-    image = exr.ExrImage(out, w, h, False, (), [])
+    image = exr.ExrImage("", w, h, False, (), [])  # built here: no input file to protect
     for r in mine:
         image.set_pass(r.layer, exr.AO_PASS, {"V": r.ao})
     image.set_camera(mine[0].camera)
