@@ -304,7 +304,8 @@ def luminance_sensitivity(ao: np.ndarray, y: np.ndarray, threshold: float, width
     """AO' = lerp(1, AO, n), n = 1 - x^k, x = clamp((Y - (thr - w)) / (2w), 0, 1)."""
     x = np.clip((y - F32(threshold - width)) / F32(2 * width), F32(0), F32(1))
     n = F32(1) - x ** F32(softness)
-    return (F32(1) + n * (ao - F32(1))).astype(F32)
+    # lerp(1, AO, n) written so that n = 1 returns AO bit for bit.
+    return (ao + (F32(1) - n) * (F32(1) - ao)).astype(F32)
 
 
 def apply_ao(color: np.ndarray, ao: np.ndarray, tint) -> np.ndarray:
