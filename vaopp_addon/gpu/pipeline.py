@@ -30,7 +30,8 @@ MODE = "compute"  # measured on llvmpipe: see docs/gpu.md
 _FLOATS = ("fx", "fy", "cx1", "cy1", "f_min", "half_radius", "max_radius_px", "ortho_rs_cap",
            "cutoff_px", "adaptive_min_px", "thickness", "radius", "presence", "power",
            "intensity", "lum_lo", "lum_two_w", "lum_softness",
-           "r00", "r01", "r02", "r10", "r11", "r12", "r20", "r21", "r22")
+           "r00", "r01", "r02", "r10", "r11", "r12", "r20", "r21", "r22",
+           "view_p22", "view_p23")  # the viewport's depth linearisation
 _INTS = ("width", "height", "quality", "culling_samples", "lum_mode")
 PARAMS = ParamBlock(tuple(Field(n, "int") for n in _INTS) + tuple(Field(n, "float")
                                                                    for n in _FLOATS))
@@ -98,6 +99,7 @@ class GpuVao:
             "lum_lo": F32(s.luminance_threshold - s.luminance_width),
             "lum_two_w": F32(2 * s.luminance_width), "lum_softness": F32(s.luminance_softness),
             "lum_mode": enum_index("luminance_mode", s.luminance_mode),
+            "view_p22": F32(0), "view_p23": F32(0),
         }
         for a in range(3):
             for b in range(3):
