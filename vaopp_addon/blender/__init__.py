@@ -6,7 +6,7 @@ from __future__ import annotations
 import importlib
 
 # Submodules with register()/unregister(). The GPU viewport part adds "viewport" here.
-modules = ("props", "ui", "nodes", "render")
+modules = ("props", "ui", "nodes", "render", "viewport")
 
 
 def _modules():
