@@ -206,6 +206,15 @@ def pipe_free_length(t: np.ndarray, pipe: np.ndarray, depth_range_check: bool,
     return free
 
 
+def pixel_ray(fu, fv, ifx, rx0, ify, ry0):
+    """Unit direction (gx, gy, g) of the perspective ray through padded pixel (fu, fv):
+    rx = fu / fx + rx0, ry = ry0 - fv / fy, g = 1 / |(rx, ry, 1)|."""
+    rx = fu * ifx + rx0
+    ry = ry0 - fv * ify
+    g = F32(1) / np.sqrt(F32(1) + rx * rx + ry * ry)
+    return rx * g, ry * g, g
+
+
 def pipe_segment(sx, sy, gx, gy, g, dz, ortho: bool):
     """The pipe of the ray through a pixel centre: (t, pipe) in units of Rs.
 

@@ -116,10 +116,15 @@ def _make_frame(depth, valid, pos_c, nrm_c, camera, s: Settings) -> _Frame:
 
 def vao_visibility(fr: _Frame, items: np.ndarray, samples: np.ndarray) -> np.ndarray:
     """Visibility (free / pipe volume) of the compacted pixels `items` with one sample set
-    (n x 2, already rotated for their interleave class)."""
-    c = fr.c[items]
-    rs = fr.rs[items]
-    cz = c[:, 2]
+    (n x 2, already rotated for their interleave class).
+
+    Cost notes (numpy on 2 cores): a gather costs ~15 arithmetic ops, so each sample does one
+    (the depth, via np.take(mode="clip"), 2x faster than fancy indexing) and recomputes the
+    pixel's ray arithmetically instead of reading it from tables.
+    """
+    c = np.take(fr.c, items, axis=0)
+    rs = np.take(fr.rs, items)
+    cz = np.ascontiguousarray(c[:, 2])
     if fr.ortho:
         uc = F32(fr.cx + 1) + F32(fr.fx) * c[:, 0]
         vc = F32(fr.cy + 1) - F32(fr.fy) * c[:, 1]
@@ -135,26 +140,30 @@ def vao_visibility(fr: _Frame, items: np.ndarray, samples: np.ndarray) -> np.nda
     inv_rv = F32(1) / rv
     inv_rs = F32(1) / rs
     tol = K.depth_tolerance(cz, inv_rs)
+    # Padded pixel centres are at fu + 0.5, i.e. fu - 0.5 in image coordinates.
+    uc_h = uc - F32(0.5)
+    vc_h = vc - F32(0.5)
+    ray = (F32(1 / fr.fx), F32(-(0.5 + fr.cx) / fr.fx), F32(1 / fr.fy), F32((fr.cy + 0.5) / fr.fy))
     sum_free = np.zeros(len(items), F32)
     sum_pipe = np.zeros(len(items), F32)
-    wp2 = fr.w + 2
+    wp2 = np.int32(fr.w + 2)
+    umax, vmax = F32(fr.w + 1), F32(fr.h + 1)
     for sx, sy in samples:
         # Snap the sample to the pixel it lands in (padded coordinates: +1 border).
         fu = np.floor(uc + ru * sx)
         fv = np.floor(vc - rv * sy)
-        iu = np.clip(fu, 0, fr.w + 1).astype(np.intp)
-        iv = np.clip(fv, 0, fr.h + 1).astype(np.intp)
-        pix = iv * wp2 + iu
-        d = fr.dpad[pix]
+        pix = (np.minimum(np.maximum(fv, F32(0)), vmax).astype(np.int32) * wp2
+               + np.minimum(np.maximum(fu, F32(0)), umax).astype(np.int32))
+        d = np.take(fr.dpad, pix, mode="clip")
         # Where the ray through that pixel centre crosses the disc plane, in Rs units.
-        ssx = (fu + F32(0.5) - uc) * inv_ru
-        ssy = (vc - (fv + F32(0.5))) * inv_rv
+        ssx = (fu - uc_h) * inv_ru
+        ssy = (vc_h - fv) * inv_rv
         dz = (d - cz) * inv_rs + tol
         if fr.ortho:
             t, pipe = K.pipe_segment(ssx, ssy, None, None, None, dz, True)
         else:
-            g = fr.gpad[pix]
-            t, pipe = K.pipe_segment(ssx, ssy, fr.rxpad[iu] * g, fr.rypad[iv] * g, g, dz, False)
+            gx, gy, g = K.pixel_ray(fu, fv, *ray)
+            t, pipe = K.pipe_segment(ssx, ssy, gx, gy, g, dz, False)
         sum_free += K.pipe_free_length(t, pipe, fr.depth_range_check, fr.thickness)
         sum_pipe += pipe
     ok = sum_pipe > 0
