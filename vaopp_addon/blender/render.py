@@ -181,6 +181,10 @@ def _gpu_compute(auto: bool):
     if not _on_main_thread():
         return None, ("a GPU context exists only on Blender's main thread (this render runs "
                       "in a job thread)")
+    if bpy.app.background and bpy.app.version < (5, 0, 0):
+        # 4.x background has no gpu.init; the context an EEVEE render leaves behind runs the
+        # shaders but gave wrong AO in a test (bpy 4.2.23, up to 0.44 off numpy): never use it.
+        return None, "Blender 4.x has no usable GPU context in background mode"
     try:
         from ..gpu import compute_vao_gpu, gpu_available
     except ImportError as exc:
@@ -370,33 +374,43 @@ def produced_path(scene, frame: int, view: str, suffix: str) -> str | None:
 
 def write_frame(scene, frame: int, results: list[LayerResult]) -> None:
     rd = scene.render
-    fmt = rd.image_settings.file_format
+    ims = rd.image_settings
+    fmt = ims.file_format
     if fmt in MOVIE_FORMATS:
         _note_once("movie", f"movie output ({fmt}) cannot be rewritten: render to an image "
                    "format (e.g. OpenEXR MultiLayer or PNG) and encode afterwards")
         return
-    for view, suffix in render_views(scene):
+    views_format = getattr(ims, "views_format", "INDIVIDUAL")
+    if rd.use_multiview and views_format == "STEREO_3D":
+        _note_once("stereo3d", "stereo 3D output (anaglyph, side by side ...) cannot be "
+                   "rewritten: set Output > Views Format to Individual")
+        return
+    if rd.use_multiview and views_format == "MULTIVIEW":
+        targets = [("", "")]  # one multiview EXR holds every view
+    else:
+        targets = render_views(scene)
+    for view, suffix in targets:
         path = produced_path(scene, frame, view, suffix)
         if path is None:
             raise VaoppError(f"frame {frame}: cannot find the file Blender just saved (looked "
                              f"for {rd.frame_path(frame=frame)})")
+        mine = results if (view == "" and rd.use_multiview) else \
+            [r for r in results if r.view == view]
         if fmt == "OPEN_EXR_MULTILAYER":
-            _write_multilayer(path, results, view)
+            _write_multilayer(path, mine)
         else:
-            _write_single(scene, path, results, view)
+            _write_single(scene, path, mine, view)
             if scene.vaopp.save_ao_file:
-                _write_ao_file(scene, path, results, view)
+                _write_ao_file(scene, path, mine)
         _say(f"frame {frame}: wrote {path}")
 
 
-def _write_multilayer(path: str, results: list[LayerResult], view: str) -> None:
+def _write_multilayer(path: str, results: list[LayerResult]) -> None:
     image = exr.read_exr(path)
     for r in results:
-        if view and not image.views and r.view != view:
-            continue  # one file per view: only this view's layers
-        if not view and r.view:
-            continue
         v = r.view if image.views else None
+        if v is not None and v not in image.views:
+            raise VaoppError(f"{path} has no view '{v}'")
         image.set_pass(r.layer, exr.AO_PASS, {"V": r.ao}, view=v)
         image.set_pass(r.layer, exr.AO_COMBINED_PASS,
                        {c: r.image[..., i] for i, c in enumerate("RGBA")}, view=v)
@@ -428,8 +442,7 @@ def _write_single(scene, path: str, results: list[LayerResult], view: str) -> No
             os.remove(tmp)
 
 
-def _write_ao_file(scene, path: str, results: list[LayerResult], view: str) -> None:
-    mine = [r for r in results if r.view == view]
+def _write_ao_file(scene, path: str, mine: list[LayerResult]) -> None:
     if not mine:
         return
     stem = os.path.splitext(path)[0]
