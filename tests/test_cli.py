@@ -385,3 +385,14 @@ def test_probe_noise_silenced_then_restored(capfd):
     os.write(2, b"after\n")
     out, err = capfd.readouterr()
     assert (out, err) == ("", "after\n")
+
+
+def test_rerun_on_own_output_replaces_passes(tmp_path, capsys):
+    src = write_scene(tmp_path / "in.exr", multipart=True)
+    one, two = tmp_path / "one.exr", tmp_path / "two.exr"
+    assert run(["apply", src, "-o", one, "--backend", "numpy", "-q"], capsys)[0] == 0
+    assert run(["apply", one, "-o", two, "--backend", "numpy", "-q", "--radius", "3"],
+               capsys)[0] == 0
+    a, b = exr.read_exr(one), exr.read_exr(two)
+    assert [c.name for c in a.channels] == [c.name for c in b.channels]
+    assert not np.array_equal(a.layers()[0].passes["VAO"]["V"], b.layers()[0].passes["VAO"]["V"])

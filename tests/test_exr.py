@@ -334,3 +334,18 @@ def test_real_blender_render(blender_render, tmp_path, version, stereo):
     back = exr.read_exr(out)
     assert back.camera() == cam and back.multipart == im.multipart
     assert len(back.channels) == len(im.channels)
+
+
+def test_module_imports_without_openimageio():
+    """Inside Blender there may be no OpenImageIO: importing must work, calls fail clearly."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import sys; sys.modules['OpenImageIO'] = None\n"
+            "from vaopp_addon import exr\n"
+            "try:\n    exr.read_exr('x.exr')\nexcept exr.ExrError as e:\n    print(e)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       cwd=Path(exr.__file__).parent.parent, timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip().startswith("OpenImageIO is not installed")
