@@ -137,6 +137,21 @@ def test_stereo_each_eye_has_its_own_camera(scene, tmp_path, addon, mode):
     assert cams[0].matrix_world != cams[1].matrix_world
 
 
+def test_stereo_into_one_multiview_exr(scene, tmp_path, addon):
+    vl = _corner(scene, tmp_path)
+    scene.render.use_multiview = True
+    scene.render.views_format = "STEREO_3D"
+    scene.camera.data.stereo.interocular_distance = 0.3
+    scene.render.image_settings.views_format = "MULTIVIEW"
+    _render(scene)
+    image = exr.read_exr(tmp_path / "frame_.exr")
+    assert set(image.views) == {"left", "right"}
+    got = {ly.view: ly for ly in image.layers() if ly.name == vl.name}
+    for view in ("left", "right"):
+        _check_layer(got[view], _settings(addon, vl), image.camera(view))
+    assert image.camera("left").matrix_world != image.camera("right").matrix_world
+
+
 def test_png_output_is_plain_times_ao(scene, tmp_path, addon):
     vl = _corner(scene, tmp_path, fmt="PNG")
     scene.view_settings.view_transform = "Standard"

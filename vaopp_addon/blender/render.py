@@ -21,6 +21,8 @@ A failure leaves Blender's own frame untouched and prints / shows one line namin
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import os
 import shutil
 import sys
@@ -176,6 +178,28 @@ def precheck(scene, view_layer) -> str | None:
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
 
 
+@contextlib.contextmanager
+def _silenced_fds():
+    """Blender's C code prints EGL probing noise straight to fds 1 and 2 while a GPU context is
+    made; the outcome is reported in one line instead (as the CLI does)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    try:
+        saved = [os.dup(1), os.dup(2)]
+    except OSError:  # no real fds (embedded consoles): nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        for fd, copy in zip((1, 2), saved, strict=True):
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
 def _gpu_compute(auto: bool):
     """(compute_vao_gpu, None) when the GPU path should run here, else (None, reason)."""
     if not _on_main_thread():
@@ -189,7 +213,8 @@ def _gpu_compute(auto: bool):
         from ..gpu import compute_vao_gpu, gpu_available
     except ImportError as exc:
         return None, f"the GPU path is not available in this build ({exc})"
-    ok, info = gpu_available()
+    with _silenced_fds():
+        ok, info = gpu_available()
     if not ok:
         return None, info
     if auto and any(k in info.lower() for k in SOFTWARE_RENDERERS):
@@ -199,14 +224,15 @@ def _gpu_compute(auto: bool):
     return compute_vao_gpu, None
 
 
-def compute(depth, camera, settings, normal, color):
+def compute(depth, camera, settings, normal, color, progress=None):
     """AO through the backend the settings ask for (Render > VAO++ > Backend)."""
     if settings.backend in ("AUTO", "GPU"):
         auto = settings.backend == "AUTO"
         fn, why = _gpu_compute(auto)
         if fn is not None:
             try:
-                return fn(depth, camera, settings, normal=normal, color=color)
+                return fn(depth, camera, settings, normal=normal, color=color,
+                          progress=progress)
             except InputError:
                 raise
             except RuntimeError as exc:  # no context / shader failure: said, never hidden
@@ -217,7 +243,7 @@ def compute(depth, camera, settings, normal, color):
             raise VaoppError(f"backend GPU is unavailable: {why}; set Render > VAO++ > Backend "
                              "to Auto or CPU")
         _note_once("backend", f"using the numpy backend: {why}")
-    return compute_vao(depth, camera, settings, normal=normal, color=color)
+    return compute_vao(depth, camera, settings, normal=normal, color=color, progress=progress)
 
 
 # --- saving and reading the passes --------------------------------------------------------------
@@ -266,12 +292,15 @@ def save_passes(scene, folder: str) -> dict[str, str]:
     return out
 
 
-def compute_frame(scene, layers) -> list[LayerResult]:
-    """AO and the VAO++ image of each (enabled layer, view) of the render that just finished."""
+def compute_frame(scene, layers, progress=None) -> list[LayerResult]:
+    """AO and the VAO++ image of each (enabled layer, view) of the render that just finished.
+    ``progress(fraction)`` (0..1 over all layers and views) drives the window manager's bar."""
     folder = tempfile.mkdtemp(prefix="vaopp-")
     results = []
     try:
         files = save_passes(scene, folder)
+        jobs = max(1, len(files) * len(layers))
+        done = 0
         for view, path in files.items():
             image = exr.read_exr(path)
             by_name = {ly.name: ly for ly in image.layers()}
@@ -281,15 +310,26 @@ def compute_frame(scene, layers) -> list[LayerResult]:
                 try:
                     if ly is None:
                         raise VaoppError(f"view layer '{vl.name}' is missing from the render")
-                    results.append(_compute_layer(scene, vl, ly, view, image))
+                    step = None if progress is None else functools.partial(
+                        _sub_progress, progress, done, jobs)
+                    results.append(_compute_layer(scene, vl, ly, view, image, step))
                 except Exception as exc:  # noqa: BLE001  (one layer failing keeps the others)
                     _fail(f"view layer {label}", exc)
+                done += 1
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     return results
 
 
-def _compute_layer(scene, vl, ly, view, image) -> LayerResult:
+def _sub_progress(progress, done: int, jobs: int, fraction: float) -> None:
+    progress((done + fraction) / jobs)
+
+
+def _wm_progress(wm, fraction: float) -> None:
+    wm.progress_update(int(1000 * fraction))
+
+
+def _compute_layer(scene, vl, ly, view, image, progress=None) -> LayerResult:
     depth = ly.depth()
     if depth is None:
         raise VaoppError(f"view layer '{vl.name}' has no Depth pass: enable View Layer "
@@ -303,7 +343,7 @@ def _compute_layer(scene, vl, ly, view, image) -> LayerResult:
         raise VaoppError(f"view layer '{vl.name}' has no Combined pass")
     settings = settings_from_view_layer(vl)
     camera = camera_for_view(scene, view, image.width, image.height)
-    res = compute(depth, camera, settings, normal, color)
+    res = compute(depth, camera, settings, normal, color, progress)
     out = apply_vao(color, res.ao, settings)
     return LayerResult(vl.name, view, res.ao, out, camera, res.stats)
 
@@ -481,11 +521,14 @@ def on_render_post(scene, *_args):
         return
     frame = scene.frame_current
     t = time.perf_counter()
+    # The window manager's progress bar exists only in the UI and only on the main thread.
     wm = bpy.context.window_manager if _on_main_thread() and not bpy.app.background else None
+    progress = None
     if wm is not None:
-        wm.progress_begin(0, 1)
+        wm.progress_begin(0, 1000)
+        progress = functools.partial(_wm_progress, wm)
     try:
-        results = compute_frame(scene, layers)
+        results = compute_frame(scene, layers, progress)
     except Exception as exc:  # noqa: BLE001  (the plain render must survive any failure)
         _fail(f"frame {frame}", exc)
         return
