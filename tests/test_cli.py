@@ -306,13 +306,29 @@ def test_real_blender_render(blender_render, tmp_path, capsys):
     assert ao[depth < 1e9].min() < 0.9  # the cube sits on the floor: contact occlusion
 
 
+def test_camera_at_another_resolution_percentage_is_scaled(tmp_path, capsys):
+    # A 50 % render: the stored camera says 128x96, the image is 64x48 -> same frame.
+    src = write_scene(tmp_path / "half.exr")
+    cam = tmp_path / "cam.json"
+    cam.write_text(json.dumps({**CAMERA.to_dict(), "resolution_x": W * 2, "resolution_y": H * 2}))
+    full = tmp_path / "full.json"
+    full.write_text(json.dumps(CAMERA.to_dict()))
+    outs = []
+    for c in (cam, full):
+        dst = tmp_path / f"out_{c.stem}.exr"
+        rc, _, err = run(["apply", src, "-o", dst, "--camera", c, "--backend", "numpy"], capsys)
+        assert rc == 0, err
+        outs.append(exr.read_exr(dst).depth_layers()[0].passes["VAO"]["V"])
+    assert np.array_equal(outs[0], outs[1])
+
+
 # --- errors -------------------------------------------------------------------------------------
 def test_error_paths(tmp_path, capsys):
     good = write_scene(tmp_path / "good.exr")
     nodepth = write_scene(tmp_path / "nodepth.exr", passes=("Combined", "Normal"))
     nocam = write_scene(tmp_path / "nocam.exr", store_camera=False)
     wrongres = write_scene(tmp_path / "wrongres.exr",
-                           camera=Camera(lens=20.0, resolution_x=W * 2, resolution_y=H * 2))
+                           camera=Camera(lens=20.0, resolution_x=W * 2, resolution_y=H))
     corrupt = tmp_path / "corrupt.exr"
     data = good.read_bytes()
     corrupt.write_bytes(data[: len(data) // 2])
@@ -331,7 +347,7 @@ def test_error_paths(tmp_path, capsys):
         ([nocam, "--camera", badfield], "unknown field(s): focal"),
         ([nocam, "--camera", badlens], "lens"),
         ([nocam, "--camera", tmp_path / "none.json"], "none.json"),
-        ([wrongres], "camera resolution 128x96 does not match the image 64x48"),
+        ([wrongres], "camera resolution 128x48 does not match the image 64x48"),
         ([corrupt], "corrupt"),
         ([tmp_path / "missing.exr"], "missing.exr: no such file"),
         ([good, "--view-layer", "Nope"], "no view layer 'Nope'"),

@@ -285,10 +285,17 @@ def _layer_camera(args, image, layer, cli_camera: Camera | None) -> Camera:
     if cam is None:
         raise CliError(f"{args.input}: no camera stored in the EXR for layer {layer.label}; "
                        "pass --camera CAMERA.json (Blender's camera fields)")
-    if (cam.resolution_x, cam.resolution_y) != (image.width, image.height):
-        raise CliError(f"camera resolution {cam.resolution_x}x{cam.resolution_y} does not match "
-                       f"the image {image.width}x{image.height} ({args.input})")
-    return cam
+    rx, ry, w, h = cam.resolution_x, cam.resolution_y, image.width, image.height
+    if (rx, ry) == (w, h):
+        return cam
+    # A render at a resolution percentage: the image is the camera's resolution scaled by one
+    # factor p (Blender rounds each side), so some p puts both sides within a pixel.
+    lo = max((w - 1) / rx, (h - 1) / ry)
+    hi = min((w + 1) / rx, (h + 1) / ry)
+    if lo > hi:
+        raise CliError(f"camera resolution {rx}x{ry} does not match the image {w}x{h} "
+                       f"(not the same frame at another resolution percentage) ({args.input})")
+    return cam.with_resolution(w, h)
 
 
 def _mean_spp(layers: list[dict]) -> float:
