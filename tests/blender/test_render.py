@@ -38,9 +38,10 @@ def _check_layer(ly, settings, camera, atol=1e-5):
                        color=ly.combined()).ao
     np.testing.assert_allclose(ao, want, atol=atol)
     got = np.stack([ly.passes["VAOCombined"][c] for c in "RGBA"], axis=-1)
-    np.testing.assert_allclose(got, apply_vao(ly.combined(), want, settings), atol=1e-4)
+    # The image is the plain render times the AO the file holds (whichever backend made it).
+    np.testing.assert_allclose(got, apply_vao(ly.combined(), ao, settings), atol=1e-4)
     if settings.luminance == "OFF" and settings.tint == (0.0, 0.0, 0.0):
-        np.testing.assert_allclose(got[..., :3], ly.combined()[..., :3] * want[..., None],
+        np.testing.assert_allclose(got[..., :3], ly.combined()[..., :3] * ao[..., None],
                                    atol=1e-4)
     valid = (ly.depth() > 0) & (ly.depth() < 1e9)
     assert valid.mean() > 0.5, "the test scene should fill most of the frame"
