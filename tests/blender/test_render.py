@@ -3,6 +3,9 @@ EEVEE render): the frame's AO equals the core's AO on the same passes, the image
 render times the AO, per view layer, per stereo eye, orthographic, and the failure paths."""
 
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +18,7 @@ from vaopp_addon import exr  # noqa: E402
 from vaopp_addon.core import Settings, apply_vao, compute_vao, view_positions  # noqa: E402
 
 pytestmark = pytest.mark.blender
+ROOT = Path(__file__).resolve().parents[2]
 GPU_ATOL = 2e-3  # GLSL vs numpy float32 ordering differences (the GPU part's own tolerance)
 
 
@@ -84,6 +88,14 @@ def test_cycles_still_multilayer_exr(scene, tmp_path, addon, capsys):
     _check_positions(ly, cam)
     assert "frame 1 layer 'ViewLayer'" in capsys.readouterr().out
     assert not [p for p in os.listdir(tmp_path) if "tmp" in p], "temporary file left behind"
+    # The stored camera lets the command-line tool recompute the same AO from the saved passes.
+    again = tmp_path / "again.exr"
+    proc = subprocess.run([sys.executable, "-m", "vaopp_addon", "apply", str(out), "-o",
+                           str(again), "--backend", "numpy"], cwd=ROOT, capture_output=True,
+                          text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    ly2 = next(x for x in exr.read_exr(again).layers() if x.name == vl.name)
+    np.testing.assert_array_equal(ly2.passes["VAO"]["V"], ly.passes["VAO"]["V"])
 
 
 def test_two_view_layers_use_their_own_settings(scene, tmp_path, addon):
