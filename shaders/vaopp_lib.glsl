@@ -100,6 +100,16 @@ float pipe_free_length(float t, float pipe, float thickness)
   return free_len;
 }
 
+// kernel.pixel_ray: unit direction (gx, gy, g) of the perspective ray through padded pixel
+// (fu, fv) (unclamped: off-screen samples use their own ray, as numpy does).
+vec3 pixel_ray(float fu, float fv, float ifx, float rx0, float ify, float ry0)
+{
+  float rx = fu * ifx + rx0;
+  float ry = ry0 - fv * ify;
+  float g = 1.0 / sqrt(1.0 + rx * rx + ry * ry);
+  return vec3(rx * g, ry * g, g);
+}
+
 // kernel.pipe_segment: (t, pipe) in units of Rs for the ray through a pixel centre.
 vec2 pipe_segment(float sx, float sy, float gx, float gy, float g, float dz, bool ortho)
 {
@@ -151,7 +161,8 @@ float luminance_sensitivity(float ao, float y, float lo, float two_w, float soft
   float x = clamp((y - lo) / two_w, 0.0, 1.0);
   float xk = x > 0.0 ? pow(x, softness) : 0.0;
   float n = 1.0 - xk;
-  return 1.0 + n * (ao - 1.0);
+  // lerp(1, AO, n) written so that n = 1 returns AO bit for bit (as numpy).
+  return ao + (1.0 - n) * (1.0 - ao);
 }
 
 // --- the sample loop (pipeline.vao_visibility) ------------------------------------------------
@@ -195,6 +206,9 @@ float vao_visibility(sampler2D prep_tx, sampler2D ray_tx, sampler2D samples_tx, 
   float inv_rv = 1.0 / rv;
   float inv_rs = 1.0 / rs;
   float tol = depth_tolerance(cz, inv_rs);
+  // Padded pixel centres are at fu + 0.5, i.e. fu - 0.5 in image coordinates.
+  float uc_h = uc - 0.5;
+  float vc_h = vc - 0.5;
   float sum_free = 0.0;
   float sum_pipe = 0.0;
   for (int i = 0; i < n; i++) {
@@ -202,21 +216,18 @@ float vao_visibility(sampler2D prep_tx, sampler2D ray_tx, sampler2D samples_tx, 
     // Snap the sample to the pixel it lands in (padded coordinates: +1 border).
     float fu = floor(uc + ru * s.x);
     float fv = floor(vc - rv * s.y);
-    int iu = int(clamp(fu, 0.0, float(P.width + 1)));
-    int iv = int(clamp(fv, 0.0, float(P.height + 1)));
+    int iu = int(min(max(fu, 0.0), float(P.width + 1)));
+    int iv = int(min(max(fv, 0.0), float(P.height + 1)));
     float d = read_depth_buffer(prep_tx, iu, iv);
     // Where the ray through that pixel centre crosses the disc plane, in Rs units.
-    float ssx = (fu + 0.5 - uc) * inv_ru;
-    float ssy = (vc - (fv + 0.5)) * inv_rv;
+    float ssx = (fu - uc_h) * inv_ru;
+    float ssy = (vc_h - fv) * inv_rv;
     float dz = (d - cz) * inv_rs + tol;
 #ifdef ORTHO
     vec2 tp = pipe_segment(ssx, ssy, 0.0, 0.0, 1.0, dz, true);
 #else
-    float rx = texelFetch(ray_tx, ivec2(iu, 0), 0).r;
-    float ry = texelFetch(ray_tx, ivec2(iv, 0), 0).g;
-    // pipeline._make_frame's gpad, in the same float32 order.
-    float g = 1.0 / sqrt(1.0 + ry * ry + rx * rx);
-    vec2 tp = pipe_segment(ssx, ssy, rx * g, ry * g, g, dz, false);
+    vec3 gr = pixel_ray(fu, fv, P.ray_ifx, P.ray_rx0, P.ray_ify, P.ray_ry0);
+    vec2 tp = pipe_segment(ssx, ssy, gr.x, gr.y, gr.z, dz, false);
 #endif
     sum_free += pipe_free_length(tp.x, tp.y, P.thickness);
     sum_pipe += tp.y;

@@ -1,27 +1,31 @@
-// Statistics reduction: one invocation per row of the main pass output.
+// Statistics reduction: one invocation per STATS_TILE x STATS_TILE tile of the main pass output
+// (many small tiles keep every core busy; one row per invocation left most of them idle).
 // Out: r = samples used, g = valid pixels, b = culled valid pixels, a = reconstructed normals.
-// Sums of integers below 2^24 are exact in float32.
+// Per-tile sums are integers below 2^24: exact in float32 (the host sums tiles in float64).
 
-vec4 pass_main(ivec2 px)
+vec4 pass_main(ivec2 tile)
 {
-  int row = px.y;
   vec4 acc = vec4(0.0);
-  for (int x = 0; x < P.width; x++) {
-    ivec2 q = ivec2(x, row);
-    if (texelFetch(prep_tx, q, 0).w >= DEPTH_BACKGROUND) {
-      continue;
-    }
-    vec4 v = texelFetch(vao_tx, q, 0);
-    acc.r += v.g;
-    acc.g += 1.0;
-    acc.b += v.b;
+  ivec2 lo = tile * STATS_TILE;
+  ivec2 hi = min(lo + STATS_TILE, ivec2(P.width, P.height));
+  for (int y = lo.y; y < hi.y; y++) {
+    for (int x = lo.x; x < hi.x; x++) {
+      ivec2 q = ivec2(x, y);
+      if (texelFetch(prep_tx, q, 0).w >= DEPTH_BACKGROUND) {
+        continue;
+      }
+      vec4 v = texelFetch(vao_tx, q, 0);
+      acc.r += v.g;
+      acc.g += 1.0;
+      acc.b += v.b;
 #ifdef HAS_NORMAL
-    vec3 nw = texelFetch(normal_tx, q, 0).xyz;
-    float ln = sqrt(nw.x * nw.x + nw.y * nw.y + nw.z * nw.z);
-    acc.a += (is_finite(ln) && ln > 1e-3) ? 0.0 : 1.0;
+      vec3 nw = texelFetch(normal_tx, q, 0).xyz;
+      float ln = sqrt(nw.x * nw.x + nw.y * nw.y + nw.z * nw.z);
+      acc.a += (is_finite(ln) && ln > 1e-3) ? 0.0 : 1.0;
 #else
-    acc.a += 1.0;
+      acc.a += 1.0;
 #endif
+    }
   }
   return acc;
 }

@@ -26,12 +26,13 @@ from .shaders import Field, ParamBlock, PassSpec, enum_index
 
 F32 = np.float32
 MODE = "compute"  # measured on llvmpipe: see docs/gpu.md
+STATS_TILE = 16  # statistics reduction tile (pixels per side)
 
 _FLOATS = ("fx", "fy", "cx1", "cy1", "f_min", "half_radius", "max_radius_px", "ortho_rs_cap",
            "cutoff_px", "adaptive_min_px", "thickness", "radius", "presence", "power",
            "intensity", "lum_lo", "lum_two_w", "lum_softness",
            "r00", "r01", "r02", "r10", "r11", "r12", "r20", "r21", "r22",
-           "view_p22", "view_p23")  # the viewport's depth linearisation
+           "view_p22", "view_p23", "ray_ifx", "ray_rx0", "ray_ify", "ray_ry0")  # the viewport's depth linearisation
 _INTS = ("width", "height", "quality", "culling_samples", "lum_mode")
 PARAMS = ParamBlock(tuple(Field(n, "int") for n in _INTS) + tuple(Field(n, "float")
                                                                    for n in _FLOATS))
@@ -100,6 +101,9 @@ class GpuVao:
             "lum_two_w": F32(2 * s.luminance_width), "lum_softness": F32(s.luminance_softness),
             "lum_mode": enum_index("luminance_mode", s.luminance_mode),
             "view_p22": F32(0), "view_p23": F32(0),
+            # kernel.pixel_ray's constants, as pipeline.vao_visibility rounds them.
+            "ray_ifx": F32(1 / fx), "ray_rx0": F32(-(0.5 + cx) / fx), "ray_ify": F32(1 / fy),
+            "ray_ry0": F32((cy + 0.5) / fy),
         }
         for a in range(3):
             for b in range(3):
@@ -203,13 +207,13 @@ class GpuVao:
         if want_stats:
             ssamp = ["prep_tx", "vao_tx"]
             sins = {"prep_tx": prep, "vao_tx": vao}
-            sdefs = []
+            sdefs = [("STATS_TILE", str(STATS_TILE))]
             if normal_tex is not None:
                 ssamp.append("normal_tx")
                 sins["normal_tx"] = normal_tex
                 sdefs.append(("HAS_NORMAL", "1"))
             stats = run.run(self._spec("vaopp_stats.glsl", ssamp, "RGBA32F", sdefs), "stats",
-                            (1, h), sins, par)
+                            (-(-w // STATS_TILE), -(-h // STATS_TILE)), sins, par)
             self._lap(seconds, "stats", t0, stats)
         return final, stats
 

@@ -123,7 +123,11 @@ void main() {
 
 _FRAGMENT_MAIN = """
 void main() {
-  frag_out = pass_main(ivec2(gl_FragCoord.xy));
+  ivec2 px = ivec2(gl_FragCoord.xy);
+  if (px.x >= out_size.x || px.y >= out_size.y) {  /* keeps out_size live, as in compute */
+    discard;
+  }
+  frag_out = pass_main(px);
 }
 """
 
