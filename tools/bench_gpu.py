@@ -53,6 +53,17 @@ def median_time(fn, reps):
     return statistics.median(ts), out
 
 
+def run_config(depth, nrm, cam, s, reps):
+    """(synced GPU result, GPU median s, GPU result, numpy median s, numpy result)."""
+    from vaopp_addon.gpu.pipeline import compute_vao_gpu
+
+    compute_vao_gpu(depth, cam, s, normal=nrm)  # compile + warm up
+    _, synced = median_time(lambda: compute_vao_gpu(depth, cam, s, normal=nrm), reps)
+    t_gpu, res = median_time(lambda: compute_vao_gpu(depth, cam, s, normal=nrm, sync=False), reps)
+    t_np, ref = median_time(lambda: compute_vao(depth, cam, s, normal=nrm), reps)
+    return synced, t_gpu, res, t_np, ref
+
+
 def bench_viewport(w, h, reps):
     """read_depth of a bound framebuffer + storage-buffer upload + linearisation pass."""
     import gpu
@@ -107,7 +118,6 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="1080p only, one repeat")
     args = ap.parse_args(argv)
     from vaopp_addon.gpu import gpu_available
-    from vaopp_addon.gpu.pipeline import compute_vao_gpu
 
     ok, why = gpu_available()
     if not ok:
@@ -123,12 +133,7 @@ def main(argv=None):
         for q in (8, 16, 32):
             for feat, kw in FEATURES.items():
                 s = Settings(quality=q, **kw)
-                compute_vao_gpu(depth, cam, s, normal=nrm)  # compile + warm up
-                _, synced = median_time(lambda s=s: compute_vao_gpu(depth, cam, s, normal=nrm),
-                                        reps)
-                t_gpu, res = median_time(lambda s=s: compute_vao_gpu(depth, cam, s, normal=nrm,
-                                                                     sync=False), reps)
-                t_np, ref = median_time(lambda s=s: compute_vao(depth, cam, s, normal=nrm), reps)
+                synced, t_gpu, res, t_np, ref = run_config(depth, nrm, cam, s, reps)
                 d = float(np.abs(res.ao - ref.ao).mean())
                 rows.append((w, h, q, feat, synced.stats["seconds"], t_gpu, t_np,
                              res.stats["samples_per_pixel"], d))

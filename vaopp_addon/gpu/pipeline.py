@@ -32,7 +32,8 @@ _FLOATS = ("fx", "fy", "cx1", "cy1", "f_min", "half_radius", "max_radius_px", "o
            "cutoff_px", "adaptive_min_px", "thickness", "radius", "presence", "power",
            "intensity", "lum_lo", "lum_two_w", "lum_softness",
            "r00", "r01", "r02", "r10", "r11", "r12", "r20", "r21", "r22",
-           "view_p22", "view_p23", "ray_ifx", "ray_rx0", "ray_ify", "ray_ry0")  # the viewport's depth linearisation
+           "view_p22", "view_p23",  # the viewport's depth linearisation
+           "ray_ifx", "ray_rx0", "ray_ify", "ray_ry0")
 _INTS = ("width", "height", "quality", "culling_samples", "lum_mode")
 PARAMS = ParamBlock(tuple(Field(n, "int") for n in _INTS) + tuple(Field(n, "float")
                                                                    for n in _FLOATS))
