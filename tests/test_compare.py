@@ -83,3 +83,18 @@ def test_compare_bad_input_is_one_line_and_touches_nothing(tmp_path):
     assert sorted(x.name for x in user.iterdir()) == ["notes.txt"]
     p = _run("--blend", str(tmp_path / "missing.blend"), "--out", str(tmp_path / "b"))
     assert p.returncode == 2 and "no such file" in p.stderr
+
+
+def test_match_cycles_maps_distance_and_keeps_the_base_quality():
+    from vaopp_addon.core import Settings
+    from vaopp_addon.core.match_cycles import RADIUS_PER_DISTANCE, match_cycles
+    from vaopp_addon.core.settings import SettingsError
+
+    base = Settings(quality=4, adaptive=False, culling="OFF", radius=7.0)
+    s = match_cycles(0.5, base)
+    assert s.radius == pytest.approx(0.5 * RADIUS_PER_DISTANCE)
+    assert match_cycles(2.0, base).radius == pytest.approx(4 * s.radius)
+    assert (s.quality, s.adaptive, s.culling) == (4, False, "OFF")
+    for bad in (0.0, -1.0, float("nan"), "x"):
+        with pytest.raises(SettingsError, match="match-cycles distance"):
+            match_cycles(bad, base)

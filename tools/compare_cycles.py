@@ -10,8 +10,9 @@ For each scene (and each stereo eye) this renders, in this process with bpy:
   quality presets, with adaptive sampling and culling on and off, and with match-cycles;
 and scores each on valid pixels (Depth < 1e9, |Normal| > 0.999) with RMSE, MAE and SSIM.
 
-All Cycles renders use a 0.01 px box pixel filter (each pixel is its centre, as VAO++ evaluates
-it) and 0 light bounces (the AO pass is computed at the first hit only; bounces only cost time).
+All Cycles renders use 0 light bounces (the AO pass is computed at the first hit only; bounces
+only cost time). Pixels whose samples saw two surfaces (|Normal| < 0.999: silhouettes and creases,
+about 5-20% of the pixels at 96 x 54) are left out of the scores.
 The scene is changed in memory only; a user's .blend is never saved.
 
     .venv/bin/python tools/compare_cycles.py --size test [--scenes a,b] [--out DIR]
@@ -166,8 +167,6 @@ def setup_cycles(scene, samples: int, seed: int) -> None:
     c.seed = seed
     c.use_animated_seed = False
     c.max_bounces = 0
-    c.pixel_filter_type = "BOX"
-    c.filter_width = 0.01
     if hasattr(c, "time_limit"):
         c.time_limit = 0.0
 
@@ -594,7 +593,7 @@ def parse_args(argv):
     ap.add_argument("--grid-cycles-samples", type=int, default=4,
                     help="which Cycles sample count the picture grid shows")
     ap.add_argument("--no-eevee", dest="eevee", action="store_false")
-    ap.add_argument("--eevee-samples", type=int, default=4,
+    ap.add_argument("--eevee-samples", type=int, default=16,
                     help="EEVEE render samples (each costs ~1.5 s at 96 x 54 on llvmpipe)")
     ap.add_argument("--no-gpu", dest="gpu", action="store_false")
     ap.add_argument("--quick", action="store_true", help="fewer VAO++ variants")

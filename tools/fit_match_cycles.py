@@ -98,15 +98,34 @@ def fit(cases: list[dict], rounds: int = 2, base: Settings | None = None) -> dic
             "eevee_rmse": {c["key"]: c["eevee_rmse"] for c in cases}}
 
 
+def cross_validate(cases: list[dict], rounds: int) -> dict:
+    """Leave one scene (both eyes of a stereo scene) out: how well does the fit generalise?"""
+    out = {}
+    scenes = list(dict.fromkeys(c["key"].split("/")[0] for c in cases))
+    for s in scenes:
+        train = [c for c in cases if c["key"].split("/")[0] != s]
+        test = [c for c in cases if c["key"].split("/")[0] == s]
+        print(f"held out {s}:", flush=True)
+        p = fit(train, rounds)["params"]
+        _, _, errs = evaluate(p, test, Settings())
+        for c, e in zip(test, errs, strict=True):
+            out[c["key"]] = {"params": p, "rmse": e, "eevee_rmse": c["eevee_rmse"]}
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folder", help="a tools/compare_cycles.py output folder")
     ap.add_argument("--json", default="", help="write the fit here")
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--cv", action="store_true",
+                    help="also leave one scene out: fit on the others, score the held-out one")
     args = ap.parse_args(argv)
     cases = load(Path(args.folder))
     print(f"fitting on {len(cases)} views: {', '.join(c['key'] for c in cases)}", flush=True)
     result = fit(cases, args.rounds)
+    if args.cv:
+        result["cross_validation"] = cross_validate(cases, args.rounds)
     print(json.dumps(result, indent=1))
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1))
