@@ -146,3 +146,59 @@ def test_enable_disable_enable_leaves_nothing_behind(addon):
     addon_utils.disable(name)
     addon_utils.enable(name)
     assert _footprint() == on
+
+
+class _Layout:
+    """Stands in for bpy's UILayout headless: records the calls and checks each property."""
+
+    def __init__(self, log):
+        self.log = log
+        self.use_property_split = self.use_property_decorate = self.active = True
+
+    def prop(self, owner, name, **kw):
+        assert name in owner.bl_rna.properties, f"{type(owner).__name__} has no {name}"
+        self.log.append(("prop", name))
+
+    def operator(self, idname, **kw):
+        mod, op = idname.split(".")
+        assert hasattr(getattr(bpy.ops, mod), op), idname
+        self.log.append(("operator", idname))
+        return type("Props", (), {})()
+
+    def menu(self, idname, **kw):
+        assert hasattr(bpy.types, idname), idname
+        self.log.append(("menu", idname))
+
+    def label(self, **kw):
+        self.log.append(("label", kw.get("text", "")))
+
+    def row(self, **kw):
+        return self
+
+    column = row
+
+    def separator(self):
+        pass
+
+
+def test_panels_draw_every_schema_value(scene):
+    from types import SimpleNamespace
+
+    vl = scene.view_layers[0]
+    vl.vaopp.enabled = True
+    vl.vaopp.luminance = "ON"  # the luminance details show only when it is on
+    vl.use_pass_normal = False  # the panel then offers to enable the pass
+    ctx = SimpleNamespace(view_layer=vl, scene=scene)
+    log = []
+    for cls in (bpy.types.VAOPP_PT_view_layer, bpy.types.VAOPP_PT_render):
+        fake = SimpleNamespace(layout=_Layout(log))
+        cls.draw(fake, ctx)
+        if hasattr(cls, "draw_header"):
+            cls.draw_header(fake, ctx)
+        if hasattr(cls, "draw_header_preset"):
+            cls.draw_header_preset(fake, ctx)
+    drawn = {name for kind, name in log if kind == "prop"}
+    assert {p.name for p in SCHEMA} <= drawn
+    assert ("operator", "vaopp.enable_passes") in log
+    assert ("operator", "vaopp.toggle") in log and ("menu", "VAOPP_MT_presets") in log
+    assert any(kind == "label" and "Normal" in text for kind, text in log)
