@@ -180,6 +180,20 @@ def test_parity_odd_sizes_and_empty_images():
     assert (got.ao == 1).all()
 
 
+@pytest.mark.parametrize("mode", ["compute", "fragment"])
+def test_parity_both_shader_modes(mode):
+    # The default mode is chosen by measurement (docs/gpu.md); both must stay correct.
+    scene, cam = sphere_on_plane()
+    depth, nrm = scene.render(cam)
+    for kw in ({}, FEATURES["plain"], FEATURES["greedy_basic"], dict(culling="CAREFUL")):
+        s = Settings(**kw)
+        ref = compute_vao(depth, cam, s, normal=nrm).ao
+        got = compute_gpu(depth, cam, s, normal=nrm, mode=mode)
+        assert got.stats["gpu_mode"] == mode
+        d = np.abs(got.ao - ref)
+        assert d.mean() <= 1e-4 and np.percentile(d, 99.9) <= 2e-3
+
+
 def test_input_dtypes_and_errors():
     from vaopp_addon.core import InputError
 

@@ -16,7 +16,7 @@ import numpy as np
 from ..core.pipeline import AUTO_CULL_MIN_PIXELS
 from ..core.settings import Settings
 from ..gpu.context import GPUUnavailableError, get_gpu
-from ..gpu.pipeline import F32, PARAMS, GpuVao, core_constants
+from ..gpu.pipeline import F32, MODE, PARAMS, GpuVao, core_constants
 from ..gpu.shaders import PassSpec, ShaderError, read_source
 
 PANEL_CATEGORY = "VAO++"
@@ -97,7 +97,8 @@ class ViewportVao:
     def _depth_spec(self, ortho: bool) -> PassSpec:
         defines = [("VIEW_BACKGROUND", "1e10")] + ([("ORTHO", "1")] if ortho else [])
         return PassSpec("vaopp_view_depth.glsl", (), storage=("raw_depth",), out_format="R32F",
-                        defines=tuple(defines), params=PARAMS, extra_constants=core_constants())
+                        defines=tuple(defines), mode=MODE, params=PARAMS,
+                        extra_constants=core_constants())
 
     def compute(self, fb, viewport, projection, settings: Settings):
         """AO texture (top-down, R32F) for the depth in ``fb`` at ``viewport`` (x, y, w, h)."""

@@ -4,7 +4,8 @@
 ``GpuVao`` runs the passes on GPU textures and is shared with the viewport, which feeds it the
 viewport's own depth.
 
-Passes (all compute shaders by default; see docs/gpu.md for the fragment/compute measurement):
+Passes (fragment shaders into float textures by default, compute shaders as the alternative: the
+same entry files either way; docs/gpu.md has the measurement behind the choice):
 prepare (normals + read depth) -> cull cells -> cull blocks -> vao -> blur -> final -> stats.
 """
 
@@ -25,7 +26,7 @@ from .runner import Runner
 from .shaders import Field, ParamBlock, PassSpec, enum_index
 
 F32 = np.float32
-MODE = "compute"  # measured on llvmpipe: see docs/gpu.md
+MODE = "fragment"  # measured faster than compute on llvmpipe (docs/gpu.md); both are tested
 STATS_TILE = 16  # statistics reduction tile (pixels per side)
 
 _FLOATS = ("fx", "fy", "cx1", "cy1", "f_min", "half_radius", "max_radius_px", "ortho_rs_cap",
@@ -73,8 +74,9 @@ def ray_table(w: int, h: int, fx: float, fy: float, cx: float, cy: float) -> np.
 class GpuVao:
     """The GPU passes over textures; keeps shaders, textures and tables between calls."""
 
-    def __init__(self, mode: str = MODE) -> None:
+    def __init__(self, mode: str = MODE, group: tuple[int, int] = (8, 8)) -> None:
         self.mode = mode
+        self.group = group
         self.runner = Runner()
         self._samples = self.runner.upload("samples", sample_table())
         self._ray_key = None
@@ -83,7 +85,8 @@ class GpuVao:
 
     def _spec(self, entry, samplers, fmt, defines) -> PassSpec:
         return PassSpec(entry, tuple(samplers), out_format=fmt, defines=tuple(defines),
-                        mode=self.mode, params=PARAMS, extra_constants=core_constants())
+                        mode=self.mode, group=self.group, params=PARAMS,
+                        extra_constants=core_constants())
 
     def params(self, s: Settings, w: int, h: int, intr, ortho: bool, rot) -> dict:
         fx, fy, cx, cy = intr
@@ -263,7 +266,6 @@ def compute_vao_gpu(depth: Any, camera: Any, settings: Settings | dict | None = 
                                 f"{w}x{h}")
     if s.luminance == "ON" and color is None:
         raise CP.InputError("luminance sensitivity is on but no colour (Combined) pass was given")
-    get_gpu()
     stages: dict[str, bool] = {}
     decisions: dict[str, str] = {}
     depth = depth.astype(F32, copy=False)
@@ -298,7 +300,10 @@ def compute_vao_gpu(depth: Any, camera: Any, settings: Settings | dict | None = 
         decisions["luminance"] = "off"
     seconds["prepare"] = time.perf_counter() - t_start
 
+    t0 = time.perf_counter()
+    get_gpu()  # first call: gpu.init() (headless) and the shared pipeline's tables
     g = _shared(mode)
+    seconds["gpu_init"] = time.perf_counter() - t0
     g.sync = sync
     run = g.runner
     t0 = time.perf_counter()
