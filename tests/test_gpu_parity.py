@@ -207,6 +207,12 @@ def test_input_dtypes_and_errors():
         compute_gpu(depth, cam, normal=nrm[:10])
     with pytest.raises(InputError, match="no colour"):
         compute_gpu(depth, cam, Settings(luminance="ON"))
+    import gpu
+
+    big = int(gpu.capabilities.max_texture_size_get())
+    wide = Camera(resolution_x=big, resolution_y=1)
+    with pytest.raises(InputError, match="larger than this GPU's textures allow"):
+        compute_gpu(np.ones((1, big), np.float32), wide)
 
 
 def test_deterministic_and_resources_reused():

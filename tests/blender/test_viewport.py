@@ -15,6 +15,7 @@ pytestmark = [pytest.mark.gpu, pytest.mark.blender,
               pytest.mark.skipif(not OK, reason=f"no GPU path: {REASON}")]
 
 W, H = 96, 64
+GREY = 0.5
 
 
 def box_tris(lo, hi):
@@ -32,7 +33,7 @@ def scene_tris():
 
 
 def draw_stand_in(cam, tris):
-    """Render tris into an offscreen (white, depth) as the viewport would; returns
+    """Render tris into an offscreen (grey scene, depth) as the viewport would; returns
     (offscreen, projection matrix)."""
     import gpu
     from gpu_extras.batch import batch_for_shader
@@ -45,14 +46,14 @@ def draw_stand_in(cam, tris):
     batch = batch_for_shader(shader, "TRIS", {"pos": tris})
     with off.bind():
         fb = gpu.state.active_framebuffer_get()
-        fb.clear(color=(1, 1, 1, 1), depth=1.0)
+        fb.clear(color=(GREY, GREY, GREY, 1), depth=1.0)
         gpu.state.depth_test_set("LESS_EQUAL")
         gpu.state.depth_mask_set(True)
         with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
             gpu.matrix.load_matrix(Matrix(view.tolist()))
             gpu.matrix.load_projection_matrix(Matrix(proj.tolist()))
             shader.bind()
-            shader.uniform_float("color", (1, 1, 1, 1))
+            shader.uniform_float("color", (GREY, GREY, GREY, 1))
             batch.draw(shader)
         gpu.state.depth_test_set("NONE")
     return off, proj
@@ -104,9 +105,11 @@ def test_overlay_matches_numpy_on_the_drawn_depth(kind, feat):
         ref = compute_vao(depth, cam, s).ao  # normals reconstructed from depth, as the viewport
         assert ref.min() < 0.8  # the scene has real occlusion
         assert_close(ao, ref)
-        # What was drawn: white * AO + tint * (1 - AO), opaque.
+        # What was drawn: scene * AO + tint * (1 - AO), opaque. This differs from the renders'
+        # scene * (AO + tint * (1 - AO)) for a non-black tint on purpose: the viewport's overlay
+        # layer is composited over the scene, so it can darken (alpha) but not multiply it.
         tint = np.asarray(s.tint, np.float32)
-        want = ref[..., None] + tint * (1 - ref[..., None])
+        want = GREY * ref[..., None] + tint * (1 - ref[..., None])
         assert_close(shown[..., :3], want)
         assert np.allclose(shown[..., 3], 1.0)
     finally:

@@ -301,7 +301,11 @@ def compute_vao_gpu(depth: Any, camera: Any, settings: Settings | dict | None = 
     seconds["prepare"] = time.perf_counter() - t_start
 
     t0 = time.perf_counter()
-    get_gpu()  # first call: gpu.init() (headless) and the shared pipeline's tables
+    gpu = get_gpu()  # first call: gpu.init() (headless) and the shared pipeline's tables
+    limit = int(gpu.capabilities.max_texture_size_get()) - 2  # the ray table is max(W, H) + 2
+    if max(w, h) > limit:
+        raise CP.InputError(f"image {w}x{h} is larger than this GPU's textures allow ({limit} px "
+                            "per side); use the numpy backend")
     g = _shared(mode)
     seconds["gpu_init"] = time.perf_counter() - t0
     g.sync = sync
