@@ -6,7 +6,11 @@
 vec4 pass_main(ivec2 px)
 {
   int src_row = P.height - 1 - px.y;
+#ifdef RAW_TEXTURE
+  float zw = texelFetch(raw_tx, ivec2(px.x, src_row), 0).r;  // Blender 4.2: no storage buffers
+#else
   float zw = raw_depth[src_row * P.width + px.x];
+#endif
   if (zw >= 1.0) {
     return vec4(VIEW_BACKGROUND);
   }

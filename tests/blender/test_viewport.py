@@ -90,13 +90,15 @@ CAMERAS = {
 @pytest.mark.parametrize("kind", list(CAMERAS))
 @pytest.mark.parametrize("feat", [{}, dict(blur="OFF", adaptive=False, culling="GREEDY"),
                                   dict(tint=(0.2, 0.4, 0.8), blur="BASIC")])
-def test_overlay_matches_numpy_on_the_drawn_depth(kind, feat):
+@pytest.mark.parametrize("storage", [True, False], ids=["ssbo", "texture_upload"])
+def test_overlay_matches_numpy_on_the_drawn_depth(kind, feat, storage):
     from vaopp_addon.blender.viewport import ViewportVao, linearise_depth
 
     cam = CAMERAS[kind]()
     off, proj = draw_stand_in(cam, scene_tris())
     s = Settings(radius=0.8, **feat)
-    r = ViewportVao()
+    r = ViewportVao(use_storage=storage)  # False: Blender 4.2's path (no storage buffers)
+    assert r.use_storage is storage
     try:
         raw, ao, shown = run_overlay(r, off, proj, s)
         depth = linearise_depth(raw, proj)

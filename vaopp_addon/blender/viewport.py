@@ -71,8 +71,12 @@ class ViewportVao:
     """GPU resources for one viewport overlay; ``compute`` + ``draw`` run inside a draw call
     (or any bound framebuffer with a depth attachment: the tests use a GPUOffScreen)."""
 
-    def __init__(self) -> None:
+    def __init__(self, use_storage: bool | None = None) -> None:
         self.gpu = get_gpu()
+        # Blender 4.2's gpu module has no storage buffers: there the raw depth goes up as a new
+        # texture each redraw (its Python API cannot update a texture in place).
+        has = hasattr(self.gpu.types, "GPUStorageBuf")
+        self.use_storage = has if use_storage is None else (use_storage and has)
         self.vao = GpuVao()
         self.runner = self.vao.runner
         self._size = None
@@ -87,16 +91,19 @@ class ViewportVao:
         if self._size == (w, h):
             return
         gpu = self.gpu
-        if not hasattr(gpu.types, "GPUStorageBuf"):
-            raise ViewportError("this Blender's gpu module has no storage buffers (needs 4.3+)")
         self._flat = np.ones(w * h, F32)  # the Buffer shares this memory
         self._buf = gpu.types.Buffer("FLOAT", w * h, self._flat)
-        self._ssbo = gpu.types.GPUStorageBuf(self._buf)
+        self._ssbo = gpu.types.GPUStorageBuf(self._buf) if self.use_storage else None
         self._size = (w, h)
 
     def _depth_spec(self, ortho: bool) -> PassSpec:
         defines = [("VIEW_BACKGROUND", "1e10")] + ([("ORTHO", "1")] if ortho else [])
-        return PassSpec("vaopp_view_depth.glsl", (), storage=("raw_depth",), out_format="R32F",
+        if self.use_storage:
+            samplers, storage = (), ("raw_depth",)
+        else:
+            samplers, storage = ("raw_tx",), ()
+            defines.append(("RAW_TEXTURE", "1"))
+        return PassSpec("vaopp_view_depth.glsl", samplers, storage=storage, out_format="R32F",
                         defines=tuple(defines), mode=MODE, params=PARAMS,
                         extra_constants=core_constants())
 
@@ -110,13 +117,16 @@ class ViewportVao:
         if float(self._flat.min()) >= 1.0:
             raise ViewportError("no depth in this view (nothing drawn, or a render engine that "
                                 "writes no viewport depth, e.g. Cycles)")
-        self._ssbo.update(self._buf)
+        if self.use_storage:
+            self._ssbo.update(self._buf)
+            raw_in = {"raw_depth": self._ssbo}
+        else:
+            raw_in = {"raw_tx": self.runner.upload("view_raw", self._flat.reshape(h, w))}
         intr, ortho = intrinsics_from_projection(projection, w, h)
         par = self.vao.params(settings, w, h, intr, ortho, np.eye(3))
         p = np.asarray(projection, np.float64)
         par["view_p22"], par["view_p23"] = F32(p[2, 2]), F32(p[2, 3])
-        lin = self.runner.run(self._depth_spec(ortho), "view_depth", (w, h),
-                              {"raw_depth": self._ssbo}, par)
+        lin = self.runner.run(self._depth_spec(ortho), "view_depth", (w, h), raw_in, par)
         ao, _ = self.vao.run(lin, (w, h), settings, resolve_culling(settings, w, h), intr,
                              ortho, want_stats=False)
         self.redraws += 1
