@@ -194,11 +194,17 @@ def test_png_output_is_plain_times_ao(scene, tmp_path, addon):
 
 def test_animation_frames_each_processed_with_animated_settings(scene, tmp_path, addon):
     vl = _corner(scene, tmp_path)
+    vl.use_pass_position = True
     path = f'view_layers["{vl.name}"].vaopp.radius'
     vl.vaopp.radius = 0.3
     scene.keyframe_insert(path, frame=1)
     vl.vaopp.radius = 2.0
     scene.keyframe_insert(path, frame=2)
+    cam = scene.camera  # a moving camera: each frame must store that frame's camera
+    cam.keyframe_insert("location", frame=1)
+    cam.location.x += 0.7
+    cam.keyframe_insert("location", frame=2)
+    scene.frame_set(1)  # as in a saved file: the camera sits where its keys put it
     scene.frame_start, scene.frame_end = 1, 2
     _render(scene, animation=True)
     aos = []
@@ -207,6 +213,7 @@ def test_animation_frames_each_processed_with_animated_settings(scene, tmp_path,
         image = exr.read_exr(tmp_path / f"frame_{f:04d}.exr")
         ly = next(x for x in image.layers() if x.name == vl.name)
         aos.append(_check_layer(ly, _settings(addon, vl), image.camera()))
+        _check_positions(ly, image.camera())
     assert np.abs(aos[0] - aos[1]).max() > 0.05
 
 

@@ -107,11 +107,40 @@ def view_camera_object(scene, view_name: str):
     return cam
 
 
-def camera_for_view(scene, view_name: str, width: int, height: int) -> Camera:
-    """Core camera of the rendered view ``view_name`` ('' for a mono render) at width x height."""
+def _may_move(obj) -> bool:
+    """True when the camera's matrix or lens could change with the frame."""
+    while obj is not None:
+        if obj.animation_data or obj.constraints or getattr(obj.data, "animation_data", None):
+            return True
+        obj = obj.parent
+    return False
+
+
+def evaluated(obj, allow_update: bool):
+    """The camera as rendered at the scene's current frame.
+
+    During an animation render Blender evaluates the frame in its own render depsgraph and
+    leaves the original objects (and the view layer's depsgraph) at the frame the render started
+    from (checked on 4.2.23 and 5.3.1: an animated camera kept frame 1's matrix). Updating the
+    view layer's depsgraph brings it to the frame being rendered; it is only done for cameras
+    that can move, and only where Blender allows it (the main thread)."""
+    if not allow_update or not _may_move(obj):
+        return obj
+    import bpy
+
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    depsgraph.update()
+    return obj.evaluated_get(depsgraph)
+
+
+def camera_for_view(scene, view_name: str, width: int, height: int,
+                    allow_update: bool = False) -> Camera:
+    """Core camera of the rendered view ``view_name`` ('' for a mono render) at width x height.
+    ``allow_update``: evaluate an animated camera at the current frame (see ``evaluated``)."""
     obj = view_camera_object(scene, view_name)
     if obj.type != "CAMERA":
         raise CameraSetupError(f"the scene camera '{obj.name}' is not a camera object")
+    obj = evaluated(obj, allow_update)
     data = obj.data
     if data.type not in ("PERSP", "ORTHO"):
         raise CameraSetupError(

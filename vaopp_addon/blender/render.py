@@ -342,7 +342,8 @@ def _compute_layer(scene, vl, ly, view, image, progress=None) -> LayerResult:
     if color is None:
         raise VaoppError(f"view layer '{vl.name}' has no Combined pass")
     settings = settings_from_view_layer(vl)
-    camera = camera_for_view(scene, view, image.width, image.height)
+    camera = camera_for_view(scene, view, image.width, image.height,
+                             allow_update=_on_main_thread())
     res = compute(depth, camera, settings, normal, color, progress)
     out = apply_vao(color, res.ao, settings)
     return LayerResult(vl.name, view, res.ao, out, camera, res.stats)
