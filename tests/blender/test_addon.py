@@ -202,3 +202,24 @@ def test_panels_draw_every_schema_value(scene):
     assert ("operator", "vaopp.enable_passes") in log
     assert ("operator", "vaopp.toggle") in log and ("menu", "VAOPP_MT_presets") in log
     assert any(kind == "label" and "Normal" in text for kind, text in log)
+
+
+def test_work_from_the_render_thread_waits_for_the_main_thread(addon):
+    """UI renders call the handlers in a job thread: bpy changes are queued, not run there."""
+    import threading
+
+    render_mod = addon.vaopp_addon.blender.render
+    ran = []
+    seen = {}
+
+    def job():
+        render_mod._run_on_main(lambda: ran.append(threading.current_thread().name))
+        seen["gpu"] = render_mod._gpu_compute(auto=False)
+
+    t = threading.Thread(target=job, name="render-job")
+    t.start()
+    t.join()
+    assert ran == []
+    assert seen["gpu"][0] is None and "main thread" in seen["gpu"][1]
+    render_mod._drain()
+    assert ran == [threading.main_thread().name]

@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import queue
 import shutil
 import sys
 import tempfile
@@ -75,7 +76,10 @@ class _State:
 
 
 STATE = _State()
-_deferred: list = []  # (callable) to run on the main thread (UI renders run in a job thread)
+# Work for the main thread: in the UI Blender runs render handlers in its render job thread,
+# where bpy data must not be changed. A timer (registered with the add-on, UI only) drains it.
+_deferred: queue.SimpleQueue = queue.SimpleQueue()
+_shown_errors = [0]  # how many of STATE.errors the UI has already shown in a popup
 
 
 # --- reporting ----------------------------------------------------------------------------------
@@ -112,20 +116,37 @@ def _on_main_thread() -> bool:
 def _run_on_main(fn) -> None:
     if _on_main_thread():
         fn()
-        return
-    _deferred.append(fn)
-    if not bpy.app.timers.is_registered(_drain):
-        bpy.app.timers.register(_drain, first_interval=0.0)
+    else:
+        _deferred.put(fn)
 
 
 def _drain():
-    while _deferred:
-        fn = _deferred.pop(0)
+    while True:
+        try:
+            fn = _deferred.get_nowait()
+        except queue.Empty:
+            break
         try:
             fn()
         except Exception as exc:  # noqa: BLE001  (reported, never raised into Blender's UI)
             _fail("deferred update", exc)
-    return None
+    _popup_errors()
+    return DRAIN_INTERVAL
+
+
+def _popup_errors() -> None:
+    """Show errors of the last render in a popup (the UI's counterpart of the stderr line)."""
+    new = STATE.errors[_shown_errors[0]:]
+    _shown_errors[0] = len(STATE.errors)
+    wm = bpy.context.window_manager
+    if not new or wm is None or not wm.windows:
+        return
+
+    def draw(menu, _context):
+        for line in new[-5:]:
+            menu.layout.label(text=line, icon="ERROR")
+
+    wm.popup_menu(draw, title="VAO++", icon="ERROR")
 
 
 # --- which layers, which views ------------------------------------------------------------------
@@ -503,6 +524,7 @@ def _write_ao_file(scene, path: str, mine: list[LayerResult]) -> None:
 @persistent
 def on_render_init(scene, *_args):
     STATE.t0 = time.time()
+    _shown_errors[0] = 0
     STATE.results.clear()
     STATE.skipped.clear()
     STATE.said.clear()
@@ -584,11 +606,16 @@ HANDLERS = (
 )
 
 
+DRAIN_INTERVAL = 0.25  # seconds; the timer only exists in the UI (background has no event loop)
+
+
 def register():
     for name, fn in HANDLERS:
         lst = getattr(bpy.app.handlers, name)
         if fn not in lst:
             lst.append(fn)
+    if not bpy.app.background:
+        bpy.app.timers.register(_drain, first_interval=DRAIN_INTERVAL, persistent=True)
 
 
 def unregister():
@@ -598,4 +625,5 @@ def unregister():
             lst.remove(fn)
     if bpy.app.timers.is_registered(_drain):
         bpy.app.timers.unregister(_drain)
-    _deferred.clear()
+    while not _deferred.empty():
+        _deferred.get_nowait()
