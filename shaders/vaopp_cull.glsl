@@ -18,7 +18,7 @@ vec4 pass_main(ivec2 cell)
     return vec4(1.0);
   }
   vec4 sph = pixel_sphere(prep_tx, ray_tx, rep);
-  float vis = vao_visibility(prep_tx, ray_tx, samples_tx, sph.xyz, sph.w, CULL_SAMPLES,
+  float vis = vao_visibility(prep_tx, samples_tx, sph.xyz, sph.w, CULL_SAMPLES,
                              sample_set_row(CULL_SAMPLES, rep));
   return vec4(vis >= CULL_OPEN ? 1.0 : 0.0);
 }

@@ -185,8 +185,8 @@ float read_depth_buffer(sampler2D prep_tx, int iu, int iv)
 }
 
 // Visibility (free / pipe volume) of the sphere (c, rs) with sample set row `set_row` of n.
-float vao_visibility(sampler2D prep_tx, sampler2D ray_tx, sampler2D samples_tx, vec3 c, float rs,
-                     int n, int set_row)
+float vao_visibility(sampler2D prep_tx, sampler2D samples_tx, vec3 c, float rs, int n,
+                     int set_row)
 {
   float cz = c.z;
   float uc, vc, ru, rv;

@@ -36,7 +36,7 @@ vec4 pass_main(ivec2 px)
   if (!run) {
     return vec4(1.0, 0.0, cflag, 0.0);
   }
-  float vis = vao_visibility(prep_tx, ray_tx, samples_tx, sph.xyz, sph.w, count,
+  float vis = vao_visibility(prep_tx, samples_tx, sph.xyz, sph.w, count,
                              sample_set_row(count, px));
   return vec4(vis, float(count), cflag, 0.0);
 }
