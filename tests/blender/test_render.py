@@ -184,6 +184,8 @@ def test_png_output_is_plain_times_ao(scene, tmp_path, addon):
     vl.vaopp.enabled = True
     _render(scene)
     shaded = lin(tmp_path / "frame_.png")
+    ims = scene.render.image_settings  # switched for saving the passes, then restored
+    assert (ims.file_format, ims.color_depth, ims.color_mode) == ("PNG", "16", "RGBA")
     ao = exr.read_exr(tmp_path / "frame_.VAO.exr").layers()[0].passes["VAO"]["V"]
     assert ao.min() < 0.9
     # Clipped pixels (specular fireflies at 2 samples) hide their linear value: skip them.
@@ -217,19 +219,29 @@ def test_animation_frames_each_processed_with_animated_settings(scene, tmp_path,
     assert np.abs(aos[0] - aos[1]).max() > 0.05
 
 
-def test_f12_result_and_compositor_node(scene, tmp_path, addon):
+def _ao_image(name):
+    img = bpy.data.images[name]
+    w, h = img.size
+    px = np.empty(w * h * 4, np.float32)
+    img.pixels.foreach_get(px)
+    return px.reshape(h, w, 4)[::-1]  # Blender's pixels are bottom-up
+
+
+def test_f12_fills_the_result_images(scene, tmp_path, addon):
     vl = _corner(scene, tmp_path)
     bpy.ops.render.render()  # F12: no file written
     assert not list(tmp_path.iterdir())
-    ao_img = bpy.data.images[f"VAO++ {vl.name}"]
-    w, h = ao_img.size
-    ao = np.empty(w * h * 4, np.float32)
-    ao_img.pixels.foreach_get(ao)
-    ao = ao.reshape(h, w, 4)[::-1, :, 0]
-    assert ao.min() < 0.9
-    result = bpy.data.images["VAO++ Result"]
-    assert tuple(result.size) == (48, 32)
-    # The node in the user's compositor: Image * AO of the last render.
+    assert scene.render.image_settings.file_format == "OPEN_EXR_MULTILAYER"
+    ao = _ao_image(f"VAO++ {vl.name}")[..., 0]
+    assert ao.shape == (32, 48) and ao.min() < 0.9
+    result = _ao_image("VAO++ Result")
+    passes = addon.vaopp_addon.blender.render.save_passes(scene, str(tmp_path))[""]
+    plain = next(x for x in exr.read_exr(passes).layers() if x.name == vl.name).combined()
+    np.testing.assert_allclose(result[..., :3], plain[..., :3] * ao[..., None], atol=1e-4)
+    assert addon.vaopp_addon.blender.render.STATE.last_stats[vl.name]["backend"] == "numpy"
+
+
+def _compositor_with_node(scene, layer):
     if bpy.app.version >= (5, 0, 0):
         tree = bpy.data.node_groups.new("Comp", "CompositorNodeTree")
         if hasattr(scene, "compositor_effects"):  # 5.3: a stack of effects
@@ -245,15 +257,25 @@ def test_f12_result_and_compositor_node(scene, tmp_path, addon):
         out = tree.nodes.new("CompositorNodeComposite")
     rl = tree.nodes.new("CompositorNodeRLayers")
     node = tree.nodes.new("CompositorNodeVAOPP")
-    assert node.view_layer == vl.name and node.node_tree is not None
+    assert node.view_layer == layer and node.node_tree is not None
     tree.links.new(rl.outputs["Image"], node.inputs[0])
     tree.links.new(node.outputs["Image"], out.inputs[0])
-    _render(scene)  # multilayer EXR: the composite is stored as its own layer
-    image = exr.read_exr(tmp_path / "frame_.exr")
-    layers = {x.name: x for x in image.layers()}
-    comp = layers["Composite"].combined()
+    return node
+
+
+def test_compositor_node_uses_the_last_renders_ao(scene, tmp_path, addon):
+    vl = _corner(scene, tmp_path)
+    _compositor_with_node(scene, vl.name)
+    _render(scene)  # no AO stored yet: the node passes the image through (white AO)
+    layers = {x.name: x for x in exr.read_exr(tmp_path / "frame_.exr").layers()}
     plain = layers[vl.name].combined()
-    np.testing.assert_allclose(comp[..., :3], plain[..., :3] * ao[..., None], atol=1e-4)
+    np.testing.assert_allclose(layers["Composite"].combined()[..., :3], plain[..., :3],
+                               atol=1e-5)
+    first_ao = layers[vl.name].passes["VAO"]["V"]
+    _render(scene)  # the node now reads the AO of the first render (same scene: same AO)
+    layers = {x.name: x for x in exr.read_exr(tmp_path / "frame_.exr").layers()}
+    np.testing.assert_allclose(layers["Composite"].combined()[..., :3],
+                               plain[..., :3] * first_ao[..., None], atol=1e-4)
 
 
 def test_eevee_render(scene, tmp_path, addon):

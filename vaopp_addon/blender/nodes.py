@@ -35,13 +35,18 @@ def _mix(tree, blend: str):
     return n, fac, a, b, out
 
 
-def ao_image(layer: str):
-    """The layer's AO image, created white (no occlusion) when no render has filled it yet."""
+def ao_image(layer: str, scene=None):
+    """The layer's AO image, created white (no occlusion) when no render has filled it yet, at
+    the render size: the compositor treats the area outside a smaller image as black."""
     name = AO_IMAGE_PREFIX + layer
     img = bpy.data.images.get(name)
     if img is None:
-        img = bpy.data.images.new(name, 4, 4, alpha=True, float_buffer=True, is_data=True)
-        img.pixels.foreach_set(np.ones(64, np.float32))
+        scene = scene or bpy.context.scene
+        r = scene.render
+        w = max(1, r.resolution_x * r.resolution_percentage // 100)
+        h = max(1, r.resolution_y * r.resolution_percentage // 100)
+        img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=True, is_data=True)
+        img.pixels.foreach_set(np.ones(w * h * 4, np.float32))
     return img
 
 
@@ -86,7 +91,7 @@ def refresh_groups(scene) -> None:
             continue
         img = tree.nodes.get("VAO++ AO")
         if img is not None:
-            img.image = ao_image(vl.name)
+            img.image = ao_image(vl.name, scene)
         tint = tree.nodes.get("VAO++ Tint")
         if tint is not None:
             sock = next(s for s in tint.inputs if s.type == "RGBA" and s.name in ("A", "Image"))
