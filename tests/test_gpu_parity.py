@@ -9,6 +9,10 @@ Skips (with the reason) where no GPU context can be made, e.g. bpy 4.2 in backgr
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given
+from hypothesis import settings as hsettings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from vaopp_addon.core import Camera, Settings, compute_vao
 from vaopp_addon.core.testscenes import Scene, orthographic, perspective
@@ -227,3 +231,32 @@ def test_deterministic_and_resources_reused():
     assert np.array_equal(a, b)
     # Only the per-call input uploads allocate (depth + normals); pass outputs are pooled.
     assert runner.allocations - before == 2
+
+
+SPECIAL = (np.nan, np.inf, -np.inf, 0.0, -1.0, 1e30, 1e-30, 1e10, 5e8)
+
+
+@hsettings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_property_hard_inputs_match_numpy(data):
+    h, w = data.draw(st.integers(1, 14)), data.draw(st.integers(1, 14))
+    depth = data.draw(hnp.arrays(np.float32, (h, w), elements=st.floats(0.25, 40, width=32)))
+    special = data.draw(hnp.arrays(np.int8, (h, w), elements=st.integers(-12, len(SPECIAL) - 1)))
+    depth = np.where(special >= 0, np.asarray(SPECIAL, np.float32)[np.maximum(special, 0)], depth)
+    ortho = data.draw(st.booleans())
+    cam = Camera(type="ORTHO" if ortho else "PERSP", resolution_x=w, resolution_y=h,
+                 ortho_scale=data.draw(st.sampled_from([0.01, 3.0, 500.0])))
+    normal = None
+    if data.draw(st.booleans()):
+        normal = data.draw(hnp.arrays(np.float32, (h, w, 3),
+                                      elements=st.sampled_from([0.0, 1.0, -1.0, 0.3, np.nan])))
+    s = Settings(quality=data.draw(st.sampled_from([2, 4, 16])),
+                 radius=data.draw(st.sampled_from([1e-6, 0.01, 1.0, 100.0, 1e6])),
+                 adaptive=data.draw(st.booleans()),
+                 culling=data.draw(st.sampled_from(["OFF", "GREEDY", "CAREFUL"])),
+                 blur=data.draw(st.sampled_from(["OFF", "BASIC", "ENHANCED"])),
+                 offscreen=data.draw(st.sampled_from(["OPEN", "CLAMP"])))
+    # See test_parity_hard_depths_and_normals for the reference's +-inf warning.
+    ref, got = assert_parity(depth, cam, s, normal=normal, numpy_errstate={"invalid": "ignore"})
+    invalid = ~(np.isfinite(depth) & (depth > 0) & (depth < 1e9))
+    assert (got.ao[invalid] == 1).all()
