@@ -288,7 +288,7 @@ def save_passes(scene, folder: str) -> dict[str, str]:
             ims.media_type = "MULTI_LAYER_IMAGE"
         ims.file_format = "OPEN_EXR_MULTILAYER"
         ims.color_depth = "32"
-        ims.exr_codec = "ZIP"
+        ims.exr_codec = "NONE"  # a temporary file: speed over size (ZIP cost 1.8 s at 1080p)
         if hasattr(ims, "views_format"):
             ims.views_format = "INDIVIDUAL"
         try:
