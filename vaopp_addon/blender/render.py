@@ -455,7 +455,8 @@ def write_frame(scene, frame: int, results: list[LayerResult]) -> None:
         path = produced_path(scene, frame, view, suffix)
         if path is None:
             raise VaoppError(f"frame {frame}: cannot find the file Blender just saved (looked "
-                             f"for {rd.frame_path(frame=frame)})")
+                             f"for {rd.frame_path(frame=frame)}; files older than this render "
+                             "are never touched)")
         mine = results if (view == "" and rd.use_multiview) else \
             [r for r in results if r.view == view]
         if fmt == "OPEN_EXR_MULTILAYER":
