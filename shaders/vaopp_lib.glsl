@@ -169,23 +169,31 @@ float luminance_sensitivity(float ao, float y, float lo, float two_w, float soft
 // Frame constants come from the uniform block P (vaopp_addon/gpu/pipeline.py fills it; every
 // derived value is rounded to float32 on the host exactly where numpy rounds it).
 
+// The depth occluders read at pixel q: the depth where valid, OPEN_DEPTH elsewhere
+// (kernel.read_depth_buffer's interior; the caller keeps q inside the image).
+float read_depth(sampler2D depth_tx, ivec2 q)
+{
+  float z = texelFetch(depth_tx, q, 0).r;
+  return is_valid_depth(z) ? z : OPEN_DEPTH;
+}
+
 // Depth the sample loop reads at padded pixel (iu, iv) (kernel.read_depth_buffer): the image sits
 // at 1..W, 1..H; the border is OPEN_DEPTH (OFFSCREEN_OPEN) or the edge pixel (OFFSCREEN_CLAMP).
-float read_depth_buffer(sampler2D prep_tx, int iu, int iv)
+float read_depth_buffer(sampler2D depth_tx, int iu, int iv)
 {
 #if OFFSCREEN == OFFSCREEN_OPEN
   if (iu < 1 || iv < 1 || iu > P.width || iv > P.height) {
     return OPEN_DEPTH;
   }
-  return texelFetch(prep_tx, ivec2(iu - 1, iv - 1), 0).w;
+  return read_depth(depth_tx, ivec2(iu - 1, iv - 1));
 #else
   ivec2 q = clamp(ivec2(iu - 1, iv - 1), ivec2(0), ivec2(P.width - 1, P.height - 1));
-  return texelFetch(prep_tx, q, 0).w;
+  return read_depth(depth_tx, q);
 #endif
 }
 
 // Visibility (free / pipe volume) of the sphere (c, rs) with sample set row `set_row` of n.
-float vao_visibility(sampler2D prep_tx, sampler2D samples_tx, vec3 c, float rs, int n,
+float vao_visibility(sampler2D depth_tx, sampler2D samples_tx, vec3 c, float rs, int n,
                      int set_row)
 {
   float cz = c.z;
@@ -218,7 +226,7 @@ float vao_visibility(sampler2D prep_tx, sampler2D samples_tx, vec3 c, float rs, 
     float fv = floor(vc - rv * s.y);
     int iu = int(min(max(fu, 0.0), float(P.width + 1)));
     int iv = int(min(max(fv, 0.0), float(P.height + 1)));
-    float d = read_depth_buffer(prep_tx, iu, iv);
+    float d = read_depth_buffer(depth_tx, iu, iv);
     // Where the ray through that pixel centre crosses the disc plane, in Rs units.
     float ssx = (fu - uc_h) * inv_ru;
     float ssy = (vc_h - fv) * inv_rv;
@@ -241,19 +249,4 @@ int sample_set_row(int n, ivec2 px)
   int k = findMSB(n) - 1;  // n = 2, 4, ..., 64 -> 0 .. 5
   int cls = (px.y % 3) * 3 + (px.x % 3);
   return k * 9 + cls;
-}
-
-// The tangent sphere of pixel px from the prepared texture (normal xyz, read depth w).
-vec4 pixel_sphere(sampler2D prep_tx, sampler2D ray_tx, ivec2 px)
-{
-  vec4 pr = texelFetch(prep_tx, px, 0);
-#ifdef ORTHO
-  bool ortho = true;
-#else
-  bool ortho = false;
-#endif
-  vec3 p = view_position(ray_tx, px, pr.w, ortho);
-  float rs = tangent_sphere(p, pr.xyz, P.half_radius, P.fy, P.max_radius_px, P.ortho_rs_cap,
-                            ortho);
-  return vec4(p + pr.xyz * rs, rs);
 }

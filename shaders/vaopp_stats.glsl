@@ -11,7 +11,7 @@ vec4 pass_main(ivec2 tile)
   for (int y = lo.y; y < hi.y; y++) {
     for (int x = lo.x; x < hi.x; x++) {
       ivec2 q = ivec2(x, y);
-      if (texelFetch(prep_tx, q, 0).w >= DEPTH_BACKGROUND) {
+      if (!is_valid_depth(texelFetch(depth_tx, q, 0).r)) {
         continue;
       }
       vec4 v = texelFetch(vao_tx, q, 0);

@@ -1,18 +1,16 @@
-// The VAO++ main pass (pipeline.compute_vao's sample loop). Out: r = raw visibility, g = samples
-// used, b = 1 where the pixel was culled (for the statistics).
-// Variants: ORTHO, ADAPTIVE, CULLING (schema id), DEPTH_RANGE_CHECK, OFFSCREEN.
+// The VAO++ main pass (pipeline.compute_vao's sample loop). Out: r = raw visibility (composited
+// with FUSE_COMPOSITE, when no blur follows), g = samples used, b = 1 where the pixel was culled.
+// Variants: ORTHO, HAS_NORMAL, ADAPTIVE, CULLING (schema id), DEPTH_RANGE_CHECK, OFFSCREEN.
+// Includes vaopp_normals.glsl (and vaopp_composite.glsl with FUSE_COMPOSITE).
 
 vec4 pass_main(ivec2 px)
 {
-  if (texelFetch(prep_tx, px, 0).w >= DEPTH_BACKGROUND) {
+  float z0 = texelFetch(depth_tx, px, 0).r;
+  if (!is_valid_depth(z0)) {
     return vec4(1.0, 0.0, 0.0, 0.0);  // invalid pixel: AO 1, no samples
   }
-  vec4 sph = pixel_sphere(prep_tx, ray_tx, px);
-#ifdef ORTHO
-  float r_px = projected_radius_px(sph.z, sph.w, P.f_min, true);
-#else
-  float r_px = projected_radius_px(sph.z, sph.w, P.f_min, false);
-#endif
+  vec4 sph = pixel_sphere(px, z0);
+  float r_px = projected_radius_px(sph.z, sph.w, P.f_min, IS_ORTHO);
   bool is_active = r_px >= P.cutoff_px;
 #ifdef ADAPTIVE
   int count = adaptive_sample_count(r_px, P.quality, P.adaptive_min_px);
@@ -32,11 +30,15 @@ vec4 pass_main(ivec2 px)
 #if CULLING == CULLING_GREEDY
   run = run && !culled;
 #endif
-  float cflag = culled ? 1.0 : 0.0;
-  if (!run) {
-    return vec4(1.0, 0.0, cflag, 0.0);
+  float vis = 1.0;
+  if (run) {
+    vis = vao_visibility(depth_tx, samples_tx, sph.xyz, sph.w, count, sample_set_row(count, px));
   }
-  float vis = vao_visibility(prep_tx, samples_tx, sph.xyz, sph.w, count,
-                             sample_set_row(count, px));
-  return vec4(vis, float(count), cflag, 0.0);
+  else {
+    count = 0;
+  }
+#ifdef FUSE_COMPOSITE
+  vis = composite(px, vis);
+#endif
+  return vec4(vis, float(count), culled ? 1.0 : 0.0, 0.0);
 }

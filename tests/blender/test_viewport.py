@@ -68,7 +68,7 @@ def run_overlay(renderer, off, proj, settings):
         raw = np.asarray(fb.read_depth(0, 0, W, H), np.float32).reshape(H, W)
         ao_tex = renderer.compute(fb, vp, proj, settings)
         renderer.draw(ao_tex, vp, settings.tint)
-    ao = renderer.runner.read(ao_tex)
+    ao = renderer.vao.read_ao(ao_tex)
     shown = np.asarray(off.texture_color.read(), np.float32).reshape(H, W, 4)[::-1]
     return raw, ao, shown
 

@@ -6,7 +6,8 @@ viewport's own depth.
 
 Passes (fragment shaders into float textures by default, compute shaders as the alternative: the
 same entry files either way; docs/gpu.md has the measurement behind the choice):
-prepare (normals + read depth) -> cull cells -> cull blocks -> vao -> blur -> final -> stats.
+cull cells -> cull blocks -> vao (normals inline) -> blur (1 or 2 passes) -> stats; the composite
+stage (final mapping, luminance) is fused into the last of vao/blur.
 """
 
 from __future__ import annotations
@@ -83,9 +84,9 @@ class GpuVao:
         self._taps_key = None
         self.sync = False  # per-stage timing: drain the GPU after each pass
 
-    def _spec(self, entry, samplers, fmt, defines) -> PassSpec:
-        return PassSpec(entry, tuple(samplers), out_format=fmt, defines=tuple(defines),
-                        mode=self.mode, group=self.group, params=PARAMS,
+    def _spec(self, entry, samplers, fmt, defines, includes=()) -> PassSpec:
+        return PassSpec(entry, tuple(samplers), includes=tuple(includes), out_format=fmt,
+                        defines=tuple(defines), mode=self.mode, group=self.group, params=PARAMS,
                         extra_constants=core_constants())
 
     def params(self, s: Settings, w: int, h: int, intr, ortho: bool, rot) -> dict:
@@ -147,70 +148,71 @@ class GpuVao:
             base.append(("ORTHO", "1"))
         t0 = time.perf_counter()
 
-        ins = {"depth_tx": depth_tex, "ray_tx": self._ray}
-        samp = ["depth_tx", "ray_tx"]
-        defs = list(base)
+        # Normals are computed where a pixel's sphere is needed (cull, vao: vaopp_normals.glsl);
+        # the composite stage runs in whichever pass is last (FUSE_COMPOSITE).
+        sph_samp = ["depth_tx", "ray_tx", "samples_tx"]
+        sph_ins = {"depth_tx": depth_tex, "ray_tx": self._ray, "samples_tx": self._samples}
+        sph_defs = list(base)
         if normal_tex is not None:
-            samp.append("normal_tx")
-            ins["normal_tx"] = normal_tex
-            defs.append(("HAS_NORMAL", "1"))
-        prep = run.run(self._spec("vaopp_prepare.glsl", samp, "RGBA32F", defs), "prep", size,
-                       ins, par)
-        t0 = self._lap(seconds, "normals", t0, prep)
-
-        common = {"prep_tx": prep, "ray_tx": self._ray, "samples_tx": self._samples}
-        vdefs = list(base) + [("CULLING", f"CULLING_{culling}")]
+            sph_samp.append("normal_tx")
+            sph_ins["normal_tx"] = normal_tex
+            sph_defs.append(("HAS_NORMAL", "1"))
         if s.depth_range_check:
-            vdefs.append(("DEPTH_RANGE_CHECK", "1"))
+            sph_defs.append(("DEPTH_RANGE_CHECK", "1"))
+        comp_samp, comp_ins, comp_defs = [], {}, [("FUSE_COMPOSITE", "1")]
+        if color_tex is not None:
+            comp_samp, comp_ins = ["color_tx"], {"color_tx": color_tex}
+            comp_defs.append(("LUMINANCE", "1"))
+        vsamp, vins = list(sph_samp), dict(sph_ins)
+        vdefs = sph_defs + [("CULLING", f"CULLING_{culling}")]
         if s.adaptive:
             vdefs.append(("ADAPTIVE", "1"))
-        vsamp = ["prep_tx", "ray_tx", "samples_tx"]
-        vins = dict(common)
         if culling != "OFF":
             cb = CP.CULL_BLOCK
             cw, ch = -(-w // cb), -(-h // cb)
-            cdefs = [d for d in vdefs if d[0] in ("OFFSCREEN", "ORTHO", "DEPTH_RANGE_CHECK")]
-            cells = run.run(self._spec("vaopp_cull.glsl", vsamp, "R32F", cdefs), "cells",
-                            (cw, ch), common, par)
+            cells = run.run(self._spec("vaopp_cull.glsl", sph_samp, "R32F", sph_defs,
+                                       ["vaopp_normals.glsl"]), "cells", (cw, ch), sph_ins, par)
             blocks = run.run(self._spec("vaopp_cull_reduce.glsl", ["cell_tx"], "R32F", []),
                              "blocks", (-(-cw // 2), -(-ch // 2)), {"cell_tx": cells}, par)
             vsamp.append("block_tx")
             vins["block_tx"] = blocks
             t0 = self._lap(seconds, "cull", t0, blocks)
-        vao = run.run(self._spec("vaopp_vao.glsl", vsamp, "RGBA32F", vdefs), "vao", size, vins,
-                      par)
+        inc = ["vaopp_normals.glsl"]
+        if s.blur == "OFF":
+            vsamp += comp_samp
+            vins.update(comp_ins)
+            vdefs += comp_defs
+            inc.append("vaopp_composite.glsl")
+        vao = run.run(self._spec("vaopp_vao.glsl", vsamp, "RGBA32F", vdefs, inc), "vao", size,
+                      vins, par)
         t0 = self._lap(seconds, "vao", t0, vao)
 
-        ao = vao
-        if s.blur == "BASIC":
-            ao = run.run(self._spec("vaopp_blur.glsl", ["prep_tx", "ao_tx"], "R32F",
-                                    [("BLUR", "BLUR_BASIC")]), "blur", size,
-                         {"prep_tx": prep, "ao_tx": vao}, par)
-        elif s.blur == "ENHANCED":
-            bs = ["prep_tx", "ao_tx", "taps_tx"]
-            for axis, key in (("0", "blur_h"), ("1", "blur_v")):
-                spec = self._spec("vaopp_blur.glsl", bs, "R32F",
-                                  [("BLUR", "BLUR_ENHANCED"), ("BLUR_AXIS", axis)])
-                ao = run.run(spec, key, size, {"prep_tx": prep, "ao_tx": ao,
-                                               "taps_tx": self._taps}, par)
+        final = vao
         if s.blur != "OFF":
-            t0 = self._lap(seconds, "blur", t0, ao)
-
-        fsamp = ["prep_tx", "ao_tx"]
-        fins = {"prep_tx": prep, "ao_tx": ao}
-        fdefs = []
-        if color_tex is not None:
-            fsamp.append("color_tx")
-            fins["color_tx"] = color_tex
-            fdefs.append(("LUMINANCE", "1"))
-        final = run.run(self._spec("vaopp_final.glsl", fsamp, "R32F", fdefs), "final", size,
-                        fins, par)
-        t0 = self._lap(seconds, "composite", t0, final)
+            if s.blur == "BASIC":
+                steps = [("blur", [("BLUR", "BLUR_BASIC")], [])]
+            else:
+                steps = [("blur_h", [("BLUR", "BLUR_ENHANCED"), ("BLUR_AXIS", "0")], ["taps_tx"]),
+                         ("blur_v", [("BLUR", "BLUR_ENHANCED"), ("BLUR_AXIS", "1")], ["taps_tx"])]
+            for i, (key, defs, extra) in enumerate(steps):
+                bsamp = ["depth_tx", "ao_tx", *extra]
+                bins = {"depth_tx": depth_tex, "ao_tx": final}
+                if extra:
+                    bins["taps_tx"] = self._taps
+                binc = []
+                if i == len(steps) - 1:
+                    bsamp += comp_samp
+                    bins.update(comp_ins)
+                    defs = defs + comp_defs
+                    binc = ["vaopp_composite.glsl"]
+                final = run.run(self._spec("vaopp_blur.glsl", bsamp, "R32F", defs, binc), key,
+                                size, bins, par)
+            t0 = self._lap(seconds, "blur", t0, final)
 
         stats = None
         if want_stats:
-            ssamp = ["prep_tx", "vao_tx"]
-            sins = {"prep_tx": prep, "vao_tx": vao}
+            ssamp = ["depth_tx", "vao_tx"]
+            sins = {"depth_tx": depth_tex, "vao_tx": vao}
             sdefs = [("STATS_TILE", str(STATS_TILE))]
             if normal_tex is not None:
                 ssamp.append("normal_tx")
@@ -220,6 +222,11 @@ class GpuVao:
                             (-(-w // STATS_TILE), -(-h // STATS_TILE)), sins, par)
             self._lap(seconds, "stats", t0, stats)
         return final, stats
+
+    def read_ao(self, tex) -> np.ndarray:
+        """H x W float32 AO from run()'s output (the VAO pass's RGBA when no blur ran: r)."""
+        ao = self.runner.read(tex)
+        return np.ascontiguousarray(ao[..., 0]) if ao.ndim == 3 else ao
 
     def free(self) -> None:
         self.runner.free()
@@ -334,7 +341,7 @@ def compute_vao_gpu(depth: Any, camera: Any, settings: Settings | dict | None = 
                                  normal_tex=normal_tex, rot=camera.rotation(),
                                  color_tex=color_tex, seconds=seconds)
         t1 = time.perf_counter()
-        ao = run.read(final)
+        ao = g.read_ao(final)
         st = run.read(stats_tex).astype(np.float64).sum(axis=(0, 1))
         total_samples, n_valid, n_culled, n_rec = (int(round(x)) for x in st)
         seconds["readback"] = time.perf_counter() - t1

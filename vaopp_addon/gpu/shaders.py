@@ -1,7 +1,8 @@
 """GLSL sources: the library in ``shaders/``, generated constants, and the compile cache.
 
 Every pass is one thin entry file in ``shaders/`` that defines ``vec4 pass_main(ivec2 px)``
-on top of ``vaopp_lib.glsl`` (the math, function by function under the numpy core's names).
+on top of ``vaopp_lib.glsl`` (the math, function by function under the numpy core's names) and
+the library parts it needs (``vaopp_normals.glsl``, ``vaopp_composite.glsl``).
 Here the entry is wrapped either as a compute shader (image store) or as a fragment shader
 (full-screen triangle); variants are ``#define``s. Constants come from the settings schema and
 the core's kernel module, never copied by hand. Blender's GLSL has no ``#include``, so sources are
@@ -106,6 +107,7 @@ class PassSpec:
 
     entry: str
     samplers: tuple[str, ...]
+    includes: tuple[str, ...] = ()  # library parts between vaopp_lib.glsl and the entry
     storage: tuple[str, ...] = ()  # read-only float[] storage buffers (viewport depth upload)
     out_format: str = "RGBA32F"
     defines: tuple[tuple[str, str], ...] = ()
@@ -146,8 +148,8 @@ _CACHE: dict[PassSpec, object] = {}
 
 def pass_source(spec: PassSpec) -> str:
     """The GLSL body (constants + library + entry) shared by both wrappers."""
-    return (constants_glsl(dict(spec.extra_constants)) + read_source(LIBRARY) + "\n"
-            + read_source(spec.entry) + "\n")
+    parts = [LIBRARY, *spec.includes, spec.entry]
+    return constants_glsl(dict(spec.extra_constants)) + "\n".join(read_source(p) for p in parts)
 
 
 def build(spec: PassSpec):

@@ -1,7 +1,8 @@
-// Pass 1: per-pixel view-space normal and the depth the sample loop reads.
-// Out: xyz = unit view normal facing the camera (kernel.prepare_normals), w = depth where valid,
-// OPEN_DEPTH elsewhere (kernel.read_depth_buffer's interior). Inputs: depth_tx (R32F raw depth),
-// ray_tx, and with HAS_NORMAL normal_tx (world-space Normal pass, RGBA32F).
+// Per-pixel view normals and tangent spheres (kernel.prepare_normals, kernel.reconstruct_normals,
+// kernel.tangent_sphere), included by the passes that need a pixel's sphere (cull, vao). Uses the
+// pass's depth_tx (R32F raw depth), ray_tx and, with HAS_NORMAL, normal_tx (world Normal pass).
+// Computed where needed rather than in a pass of its own: a full-screen pass costs more than the
+// few fetches it would save.
 
 #ifdef ORTHO
 #  define IS_ORTHO true
@@ -20,13 +21,13 @@ bool depth_at(ivec2 q, out float z)
 
 // One axis of kernel.reconstruct_normals.side_diff: the side (+1 or -1) whose depth continues
 // the surface best; returns false when neither side has a valid neighbour.
-bool side_diff(ivec2 px, ivec2 step, float z0, vec3 p0, out vec3 d)
+bool side_diff(ivec2 px, ivec2 dir, float z0, vec3 p0, out vec3 d)
 {
   float zf, zff, zb, zbb;
-  bool hf = depth_at(px + step, zf);
-  bool hb = depth_at(px - step, zb);
-  bool hff = depth_at(px + 2 * step, zff);
-  bool hbb = depth_at(px - 2 * step, zbb);
+  bool hf = depth_at(px + dir, zf);
+  bool hb = depth_at(px - dir, zb);
+  bool hff = depth_at(px + 2 * dir, zff);
+  bool hbb = depth_at(px - 2 * dir, zbb);
   // Extrapolation error of each side; one-pixel difference * 4 when the second is missing.
   float ef = hf ? (hff ? abs(2.0 * zf - zff - z0) : abs(zf - z0) * 4.0) : 0.0;
   float eb = hb ? (hbb ? abs(2.0 * zb - zbb - z0) : abs(zb - z0) * 4.0) : 0.0;
@@ -38,10 +39,10 @@ bool side_diff(ivec2 px, ivec2 step, float z0, vec3 p0, out vec3 d)
     use_f = hf;  // numpy: a missing side's error is inf
   }
   if (use_f) {
-    d = view_position(ray_tx, px + step, zf, IS_ORTHO) - p0;
+    d = view_position(ray_tx, px + dir, zf, IS_ORTHO) - p0;
   }
   else {
-    d = p0 - view_position(ray_tx, px - step, zb, IS_ORTHO);
+    d = p0 - view_position(ray_tx, px - dir, zb, IS_ORTHO);
   }
   return hf || hb;
 }
@@ -58,30 +59,31 @@ vec3 reconstruct_normals(ivec2 px, float z0, vec3 p0, vec3 view)
   return orient_normals(n, view);
 }
 
-vec4 pass_main(ivec2 px)
+// kernel.prepare_normals for one valid pixel: the Normal pass where usable (camera.normals_to_view:
+// n_view = n_world @ R, z flipped), else reconstructed from depth; facing the camera.
+vec3 prepare_normals(ivec2 px, float z0, vec3 p0, vec3 view)
 {
-  float z0 = texelFetch(depth_tx, px, 0).r;
-  if (!is_valid_depth(z0)) {
-    return vec4(0.0, 0.0, -1.0, OPEN_DEPTH);
-  }
-  vec3 p0 = view_position(ray_tx, px, z0, IS_ORTHO);
-  vec3 view = view_dirs(p0, IS_ORTHO);
 #ifdef HAS_NORMAL
-  // camera.normals_to_view: n_view = n_world @ R (R camera-to-world rotation), z flipped.
   vec3 nw = texelFetch(normal_tx, px, 0).xyz;
   vec3 nv = vec3(nw.x * P.r00 + nw.y * P.r10 + nw.z * P.r20,
                  nw.x * P.r01 + nw.y * P.r11 + nw.z * P.r21,
                  -(nw.x * P.r02 + nw.y * P.r12 + nw.z * P.r22));
   float ln = sqrt(nv.x * nv.x + nv.y * nv.y + nv.z * nv.z);
-  vec3 n;
   if (is_finite(ln) && ln > 1e-3) {
-    n = nv / ln;
+    return orient_normals(nv / ln, view);
   }
-  else {
-    n = reconstruct_normals(px, z0, p0, view);
-  }
-  return vec4(orient_normals(n, view), z0);
+  return orient_normals(reconstruct_normals(px, z0, p0, view), view);
 #else
-  return vec4(reconstruct_normals(px, z0, p0, view), z0);
+  return reconstruct_normals(px, z0, p0, view);
 #endif
+}
+
+// The tangent sphere (centre xyz, radius w) of valid pixel px with depth z0.
+vec4 pixel_sphere(ivec2 px, float z0)
+{
+  vec3 p = view_position(ray_tx, px, z0, IS_ORTHO);
+  vec3 n = prepare_normals(px, z0, p, view_dirs(p, IS_ORTHO));
+  float rs = tangent_sphere(p, n, P.half_radius, P.fy, P.max_radius_px, P.ortho_rs_cap,
+                            IS_ORTHO);
+  return vec4(p + n * rs, rs);
 }
