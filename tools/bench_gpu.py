@@ -29,7 +29,7 @@ FEATURES = {
     "on": {},  # the default pipeline: adaptive, careful culling, enhanced blur
     "off": dict(adaptive=False, culling="OFF", blur="OFF"),
 }
-PASSES = ("upload", "normals", "cull", "vao", "blur", "composite", "stats", "readback")
+PASSES = ("upload", "cull", "vao", "blur", "stats", "readback")
 
 
 def scene(w, h):
