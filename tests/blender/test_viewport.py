@@ -66,8 +66,16 @@ def run_overlay(renderer, off, proj, settings):
         fb = gpu.state.active_framebuffer_get()
         vp = gpu.state.viewport_get()
         raw = np.asarray(fb.read_depth(0, 0, W, H), np.float32).reshape(H, W)
+        gpu.state.blend_set("ADDITIVE")  # the host's draw state must survive our passes
+        gpu.state.depth_test_set("LESS_EQUAL")
         ao_tex = renderer.compute(fb, vp, proj, settings)
         renderer.draw(ao_tex, vp, settings.tint)
+        assert gpu.state.blend_get() == "ADDITIVE"
+        assert gpu.state.depth_test_get() == "LESS_EQUAL"
+        assert tuple(gpu.state.viewport_get()) == tuple(vp)
+        assert gpu.state.active_framebuffer_get() == fb
+        gpu.state.blend_set("NONE")
+        gpu.state.depth_test_set("NONE")
     ao = renderer.vao.read_ao(ao_tex)
     shown = np.asarray(off.texture_color.read(), np.float32).reshape(H, W, 4)[::-1]
     return raw, ao, shown

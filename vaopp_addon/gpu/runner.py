@@ -112,13 +112,19 @@ class Runner:
             else:
                 fb = fb[0]
             batch = self._batch(shader)
-            with fb.bind():
-                gpu.state.viewport_set(0, 0, w, h)
-                gpu.state.blend_set("NONE")
-                gpu.state.depth_test_set("NONE")
-                shader.bind()
-                self._bind_inputs(shader, spec, inputs, ubo, size)
-                batch.draw(shader)
+            # Leave the caller's state as it was (the viewport runs these inside its own draw).
+            blend, depth_test = gpu.state.blend_get(), gpu.state.depth_test_get()
+            try:
+                with fb.bind():
+                    gpu.state.viewport_set(0, 0, w, h)
+                    gpu.state.blend_set("NONE")
+                    gpu.state.depth_test_set("NONE")
+                    shader.bind()
+                    self._bind_inputs(shader, spec, inputs, ubo, size)
+                    batch.draw(shader)
+            finally:
+                gpu.state.blend_set(blend)
+                gpu.state.depth_test_set(depth_test)
         return out
 
     def _bind_inputs(self, shader, spec: PassSpec, inputs: dict, ubo, size) -> None:
