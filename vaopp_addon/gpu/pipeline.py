@@ -266,6 +266,8 @@ def compute_vao_gpu(depth: Any, camera: Any, settings: Settings | dict | None = 
         if normal.shape[:2] != (h, w):
             raise CP.InputError(f"normal is {normal.shape[1]}x{normal.shape[0]} but depth is "
                                 f"{w}x{h}")
+    if s.luminance == "OFF":
+        color = None  # never read (or even checked) when luminance sensitivity is off, as numpy
     if color is not None:
         color = CP._as_float_image(color, "color", (3, 4))
         if color.shape[:2] != (h, w):
