@@ -11,8 +11,8 @@ from vaopp_addon.core.testscenes import orthographic, perspective
 from vaopp_addon.gpu import gpu_available
 
 OK, REASON = gpu_available()
-pytestmark = [pytest.mark.gpu, pytest.mark.blender,
-              pytest.mark.skipif(not OK, reason=f"no GPU path: {REASON}")]
+pytestmark = pytest.mark.blender
+needs_gpu = pytest.mark.skipif(not OK, reason=f"no GPU path: {REASON}")
 
 W, H = 96, 64
 GREY = 0.5
@@ -95,6 +95,8 @@ CAMERAS = {
 }
 
 
+@pytest.mark.gpu
+@needs_gpu
 @pytest.mark.parametrize("kind", list(CAMERAS))
 @pytest.mark.parametrize("feat", [{}, dict(blur="OFF", adaptive=False, culling="GREEDY"),
                                   dict(tint=(0.2, 0.4, 0.8), blur="BASIC")])
@@ -127,6 +129,8 @@ def test_overlay_matches_numpy_on_the_drawn_depth(kind, feat, storage):
         off.free()
 
 
+@pytest.mark.gpu
+@needs_gpu
 def test_linearised_depth_is_the_view_depth():
     from vaopp_addon.blender.viewport import linearise_depth
     from vaopp_addon.core.testscenes import Scene
@@ -149,6 +153,8 @@ def test_linearised_depth_is_the_view_depth():
         assert np.abs(d[inside] - exact[inside]).max() < 2e-3 * exact[inside].max(), kind
 
 
+@pytest.mark.gpu
+@needs_gpu
 def test_resources_are_kept_between_redraws_and_remade_on_resize():
     from vaopp_addon.blender.viewport import ViewportVao
     from vaopp_addon.gpu import shaders
@@ -171,6 +177,8 @@ def test_resources_are_kept_between_redraws_and_remade_on_resize():
     assert r._ssbo is None and r.runner._pool == {}
 
 
+@pytest.mark.gpu
+@needs_gpu
 def test_empty_view_says_why():
     import gpu
 
@@ -189,6 +197,7 @@ def test_empty_view_says_why():
 
 
 def test_toggle_adds_and_removes_the_draw_handler(scene, addon):
+    # No GPU needed: the handler is added and removed; drawing happens only in a real viewport.
     import bpy
 
     vp = __import__(f"{addon.__name__}.vaopp_addon.blender.viewport", fromlist=["_STATE"])
