@@ -209,3 +209,46 @@ def test_toggle_adds_and_removes_the_draw_handler(scene, addon):
     assert vp._STATE["handler"] is None and vp._STATE["renderer"] is None
     assert hasattr(bpy.types, "VAOPP_PT_viewport")
 
+
+
+@pytest.mark.gpu
+@needs_gpu
+def test_draw_handler_body_on_the_stand_in(scene, addon):
+    """draw_view (the handler's body) with the stand-in bound and a context shaped like the
+    viewport's: draws the AO, reports its status, and says why it does not draw in X-ray."""
+    from types import SimpleNamespace
+
+    import gpu
+    from mathutils import Matrix
+
+    from vaopp_addon.blender import viewport as vp
+
+    cam = CAMERAS["persp"]()
+    off, proj = draw_stand_in(cam, scene_tris())
+    shading = SimpleNamespace(type="SOLID", show_xray=False)
+    ctx = SimpleNamespace(space_data=SimpleNamespace(type="VIEW_3D", shading=shading),
+                          region_data=SimpleNamespace(window_matrix=Matrix(proj.tolist()),
+                                                      is_perspective=True),
+                          view_layer=scene.view_layers[0])
+    try:
+        with off.bind():
+            raw = np.asarray(gpu.state.active_framebuffer_get().read_depth(0, 0, W, H),
+                             np.float32).reshape(H, W)
+            vp.draw_view(ctx)
+        assert vp.status() == f"drawing at {W}x{H} (perspective)", vp.status()
+        from vaopp_addon.blender.props import settings_from_view_layer
+
+        s = settings_from_view_layer(scene.view_layers[0])
+        ref = compute_vao(vp.linearise_depth(raw, proj), cam, s).ao
+        shown = np.asarray(off.texture_color.read(), np.float32).reshape(H, W, 4)[::-1]
+        assert_close(shown[..., 0], GREY * ref)
+        shading.show_xray = True
+        vp.draw_view(ctx)
+        assert "X-ray" in vp.status()
+        shading.type = "WIREFRAME"
+        vp.draw_view(ctx)
+        assert "wireframe" in vp.status()
+    finally:
+        vp.disable()
+        off.free()
+    assert vp._STATE["renderer"] is None

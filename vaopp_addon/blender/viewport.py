@@ -201,9 +201,16 @@ def status() -> str:
 
 def _draw_callback():
     import bpy
+
+    draw_view(bpy.context)
+
+
+def draw_view(context) -> None:
+    """The draw handler's body (POST_VIEW: the viewport's framebuffer, with the depth just drawn,
+    is bound). Never raises: what went wrong goes to the panel's status line (and, for
+    unexpected errors, once to the console)."""
     import gpu
 
-    context = bpy.context
     space, rv3d = context.space_data, context.region_data
     if space is None or rv3d is None or space.type != "VIEW_3D":
         return
