@@ -13,6 +13,7 @@ run without those drains, including upload and readback, as compute_vao_gpu is c
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -123,7 +124,8 @@ def main(argv=None):
     if not ok:
         print(f"bench_gpu: no GPU path here: {why}", file=sys.stderr)
         return 1
-    print(f"GPU: {why}")
+    print(f"GPU: {why}; load average at start {os.getloadavg()[0]:.2f} "
+          f"({os.cpu_count()} CPUs)")
     sizes = [(1920, 1080, 1 if args.quick else 3)]
     if not args.quick:
         sizes.append((3840, 2160, 1))
@@ -164,6 +166,7 @@ def main(argv=None):
     for mode in ("fragment", "compute"):
         print(f"| {mode} | {m[mode][0] * 1e3:.0f} | {m[mode][1] * 1e3:.0f} |")
     print(f"\nfragment and compute outputs identical: {same}")
+    print(f"load average at end {os.getloadavg()[0]:.2f}")
     return 0
 
 
