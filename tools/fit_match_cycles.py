@@ -3,7 +3,7 @@
 Reads the inputs that ``tools/compare_cycles.py`` saves (``<out>/inputs/*.npz``: Depth, Normal,
 the Cycles ground truth, the valid mask and EEVEE's AO pass per scene and eye), so fitting never
 re-renders. The mapping is radius = k * distance with fixed thickness, power and presence; it is
-fitted at the default quality (Settings(), numpy) by coordinate descent over 1-D grids.
+fitted at the default quality (Settings(), numpy) by an exhaustive search over the grids below.
 
 Objective (the issue's goal): the worst ratio VAO++ RMSE / EEVEE RMSE over the scenes, and the
 mean RMSE to break ties (scenes without an EEVEE reference count by RMSE only).
@@ -14,8 +14,8 @@ mean RMSE to break ties (scenes without an EEVEE reference count by RMSE only).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -26,14 +26,15 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from vaopp_addon.core import Camera, Settings, compute_vao  # noqa: E402
+from vaopp_addon.core import kernel as K  # noqa: E402
 from vaopp_addon.core import match_cycles as mc  # noqa: E402
 from vaopp_addon.core.metrics import rmse  # noqa: E402
 
 GRIDS = {
-    "k": [0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.25, 1.4, 1.6, 1.8, 2.0],
-    "thickness": [0.05, 0.1, 0.15, 0.25, 0.35, 0.5, 0.75, 1.0],
-    "power": [0.6, 0.8, 1.0, 1.2, 1.4, 1.7, 2.0],
-    "presence": [0.0, 0.1, 0.25, 0.4, 0.6, 0.8],
+    "k": [0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.6, 1.8, 2.0],
+    "thickness": [0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.25, 0.5, 1.0],
+    "power": [round(0.8 + 0.1 * i, 2) for i in range(19)],  # 0.8 ... 2.6
+    "presence": [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0],
 }
 
 
@@ -59,57 +60,76 @@ def settings_for(p: dict, distance: float, base: Settings) -> Settings:
                         presence=p["presence"])
 
 
-def evaluate(p: dict, cases: list[dict], base: Settings) -> tuple[float, float, list[float]]:
-    errs = []
-    for c in cases:
-        res = compute_vao(c["depth"], c["camera"], settings_for(p, c["distance"], base),
-                          normal=c["normal"])
-        errs.append(rmse(res.ao, c["gt"], c["mask"]))
-    ratios = [e / c["eevee_rmse"] for e, c in zip(errs, cases, strict=True) if c["eevee_rmse"]]
-    worst = max(ratios) if ratios else float("nan")
-    return worst, float(np.mean(errs)), errs
+def raw_table(cases: list[dict], base: Settings) -> dict:
+    """AO before presence and power for every (k, thickness) and case.
+
+    Presence and power are the pipeline's last step (kernel.final_mapping on the blurred AO), so
+    the grid over them reuses one compute_vao per (k, thickness); ``check`` confirms this."""
+    table = {}
+    n = len(GRIDS["k"]) * len(GRIDS["thickness"])
+    for i, (k, t) in enumerate(itertools.product(GRIDS["k"], GRIDS["thickness"])):
+        p = {"k": k, "thickness": t, "power": 1.0, "presence": 0.0}
+        table[k, t] = [compute_vao(c["depth"], c["camera"], settings_for(p, c["distance"], base),
+                                   normal=c["normal"]).ao for c in cases]
+        if i % 16 == 15:
+            print(f"  raw AO {i + 1}/{n}", flush=True)
+    return table
 
 
-def _objective(worst: float, mean: float) -> tuple[float, float]:
-    return (worst if math.isfinite(worst) else mean, mean)
+def _ratios(errs, cases):
+    return [e / c["eevee_rmse"] for e, c in zip(errs, cases, strict=True) if c["eevee_rmse"]]
 
 
-def fit(cases: list[dict], rounds: int = 2, base: Settings | None = None) -> dict:
+def search(table: dict, cases: list[dict], idx: list[int]) -> tuple[dict, float, float]:
+    """Exhaustive grid over all four constants, scored on cases ``idx``: minimise the worst
+    ratio to EEVEE's RMSE, then the mean RMSE."""
+    best = None
+    sub = [cases[i] for i in idx]
+    for (k, t), aos in table.items():
+        for pw, pr in itertools.product(GRIDS["power"], GRIDS["presence"]):
+            errs = [rmse(K.final_mapping(aos[i], pr, pw, 1.0), cases[i]["gt"], cases[i]["mask"])
+                    for i in idx]
+            ratios = _ratios(errs, sub)
+            mean = float(np.mean(errs))
+            key = (max(ratios) if ratios else mean, mean)
+            if best is None or key < best[0]:
+                best = (key, {"k": k, "thickness": t, "power": pw, "presence": pr})
+    return best[1], best[0][0], best[0][1]
+
+
+def evaluate(p: dict, cases: list[dict], base: Settings) -> list[float]:
+    """RMSE per case from a fresh compute_vao (no reuse): the numbers that get reported."""
+    return [rmse(compute_vao(c["depth"], c["camera"], settings_for(p, c["distance"], base),
+                             normal=c["normal"]).ao, c["gt"], c["mask"]) for c in cases]
+
+
+def fit(cases: list[dict], cv: bool = False, base: Settings | None = None) -> dict:
     base = base or Settings()
-    p = {"k": mc.RADIUS_PER_DISTANCE, "thickness": mc.THICKNESS, "power": mc.POWER,
-         "presence": mc.PRESENCE}
-    start = evaluate(p, cases, base)
-    best = _objective(*start[:2])
-    for _ in range(rounds):
-        for name, grid in GRIDS.items():
-            for v in grid:
-                q = {**p, name: v}
-                w, m, _ = evaluate(q, cases, base)
-                if _objective(w, m) < best:
-                    best, p = _objective(w, m), q
-            print(f"  {name} -> {p[name]}  (worst ratio {best[0]:.3f}, mean RMSE {best[1]:.4f})",
-                  flush=True)
-    worst, mean, errs = evaluate(p, cases, base)
-    return {"params": p, "start": {"worst_ratio_vs_eevee": start[0], "mean_rmse": start[1],
-                                   "rmse": dict(zip([c["key"] for c in cases], start[2],
-                                                    strict=True))},
-            "worst_ratio_vs_eevee": worst, "mean_rmse": mean,
-            "rmse": {c["key"]: e for c, e in zip(cases, errs, strict=True)},
-            "eevee_rmse": {c["key"]: c["eevee_rmse"] for c in cases}}
-
-
-def cross_validate(cases: list[dict], rounds: int) -> dict:
-    """Leave one scene (both eyes of a stereo scene) out: how well does the fit generalise?"""
-    out = {}
-    scenes = list(dict.fromkeys(c["key"].split("/")[0] for c in cases))
-    for s in scenes:
-        train = [c for c in cases if c["key"].split("/")[0] != s]
-        test = [c for c in cases if c["key"].split("/")[0] == s]
-        print(f"held out {s}:", flush=True)
-        p = fit(train, rounds)["params"]
-        _, _, errs = evaluate(p, test, Settings())
-        for c, e in zip(test, errs, strict=True):
-            out[c["key"]] = {"params": p, "rmse": e, "eevee_rmse": c["eevee_rmse"]}
+    start = {"k": mc.RADIUS_PER_DISTANCE, "thickness": mc.THICKNESS, "power": mc.POWER,
+             "presence": mc.PRESENCE}
+    start_errs = evaluate(start, cases, base)
+    table = raw_table(cases, base)
+    p, worst, mean = search(table, cases, list(range(len(cases))))
+    errs = evaluate(p, cases, base)
+    if abs(float(np.mean(errs)) - mean) > 1e-5:
+        raise SystemExit("fit_match_cycles: error: presence/power are no longer the pipeline's "
+                         "last step (reused AO disagrees with compute_vao); update raw_table")
+    keys = [c["key"] for c in cases]
+    out = {"params": p, "worst_ratio_vs_eevee": max(_ratios(errs, cases), default=None),
+           "mean_rmse": float(np.mean(errs)), "rmse": dict(zip(keys, errs, strict=True)),
+           "eevee_rmse": {c["key"]: c["eevee_rmse"] for c in cases},
+           "start": {"params": start, "rmse": dict(zip(keys, start_errs, strict=True))},
+           "grids": GRIDS}
+    if cv:  # leave one scene (both eyes of a stereo scene) out
+        scenes = list(dict.fromkeys(k.split("/")[0] for k in keys))
+        out["cross_validation"] = {}
+        for s in scenes:
+            train = [i for i, k in enumerate(keys) if k.split("/")[0] != s]
+            test = [i for i, k in enumerate(keys) if k.split("/")[0] == s]
+            q, _, _ = search(table, cases, train)
+            for i, e in zip(test, evaluate(q, [cases[i] for i in test], base), strict=True):
+                out["cross_validation"][keys[i]] = {"params": q, "rmse": e,
+                                                    "eevee_rmse": cases[i]["eevee_rmse"]}
     return out
 
 
@@ -117,15 +137,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folder", help="a tools/compare_cycles.py output folder")
     ap.add_argument("--json", default="", help="write the fit here")
-    ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--cv", action="store_true",
                     help="also leave one scene out: fit on the others, score the held-out one")
     args = ap.parse_args(argv)
     cases = load(Path(args.folder))
     print(f"fitting on {len(cases)} views: {', '.join(c['key'] for c in cases)}", flush=True)
-    result = fit(cases, args.rounds)
-    if args.cv:
-        result["cross_validation"] = cross_validate(cases, args.rounds)
+    result = fit(cases, cv=args.cv)
     print(json.dumps(result, indent=1))
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1))
