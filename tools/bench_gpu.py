@@ -44,6 +44,9 @@ def scene(w, h):
     return (*sc.render(cam), cam)
 
 
+MINIMA: dict[int, float] = {}  # id(result) -> fastest repeat (contention shows as median >> min)
+
+
 def median_time(fn, reps):
     ts = []
     out = None
@@ -51,6 +54,7 @@ def median_time(fn, reps):
         t = time.perf_counter()
         out = fn()
         ts.append(time.perf_counter() - t)
+    MINIMA[id(out)] = min(ts)
     return statistics.median(ts), out
 
 
@@ -138,18 +142,19 @@ def main(argv=None):
                 synced, t_gpu, res, t_np, ref = run_config(depth, nrm, cam, s, reps)
                 d = float(np.abs(res.ao - ref.ao).mean())
                 rows.append((w, h, q, feat, synced.stats["seconds"], t_gpu, t_np,
-                             res.stats["samples_per_pixel"], d))
+                             res.stats["samples_per_pixel"], d, MINIMA[id(res)],
+                             MINIMA[id(ref)]))
                 print(f"  {w}x{h} q{q} {feat}: gpu {t_gpu * 1e3:.0f} ms, numpy "
                       f"{t_np * 1e3:.0f} ms", file=sys.stderr)
     print()
     head = ("| size | q | features | " + " | ".join(PASSES)
-            + " | GPU total ms | numpy ms | GPU/numpy | spp | mean abs diff |")
+            + " | GPU total ms (min) | numpy ms (min) | GPU/numpy | spp | mean abs diff |")
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
-    for w, h, q, feat, sec, t_gpu, t_np, spp, d in rows:
+    for w, h, q, feat, sec, t_gpu, t_np, spp, d, m_gpu, m_np in rows:
         per = " | ".join(f"{sec[p] * 1e3:.1f}" if p in sec else "-" for p in PASSES)
-        print(f"| {w}x{h} | {q} | {feat} | {per} | {t_gpu * 1e3:.0f} | {t_np * 1e3:.0f} | "
-              f"{t_gpu / t_np:.2f} | {spp:.1f} | {d:.1e} |")
+        print(f"| {w}x{h} | {q} | {feat} | {per} | {t_gpu * 1e3:.0f} ({m_gpu * 1e3:.0f}) | "
+              f"{t_np * 1e3:.0f} ({m_np * 1e3:.0f}) | {t_gpu / t_np:.2f} | {spp:.1f} | {d:.1e} |")
     print()
     print("| viewport size | read_depth ms | storage-buffer upload ms | linearise pass ms |")
     print("|---|---|---|---|")
