@@ -15,6 +15,9 @@ Use from Python (plain bpy, e.g. ``tools/render_demo.py``)::
 Command line (saves one .blend per scene into demo_scenes/blend/)::
 
     .venv/bin/python demo_scenes/build_scenes.py [--scenes a,b] [--out DIR] [--force]
+
+The committed demo_scenes/blend/*.blend were saved by bpy 4.2 (``.venv42``): Blender 5.x opens
+4.2 files, but 4.2 cannot read files saved by 5.x.
 """
 
 # ruff: noqa: I001  (bpy must be imported before bmesh and mathutils, which it provides)

@@ -98,3 +98,17 @@ def test_match_cycles_maps_distance_and_keeps_the_base_quality():
     for bad in (0.0, -1.0, float("nan"), "x"):
         with pytest.raises(SettingsError, match="match-cycles distance"):
             match_cycles(bad, base)
+
+
+@pytest.mark.blender
+def test_compare_takes_a_users_blend(tmp_path):
+    """A saved .blend (its own camera and World AO distance), as a TD would pass one."""
+    pytest.importorskip("bpy")
+    out = tmp_path / "cmp"
+    p = _run("--blend", str(ROOT / "demo_scenes" / "blend" / "sphere_plane.blend"), "--size",
+             "tiny", "--no-eevee", "--no-gpu", "--quick", "--gt-samples", "16",
+             "--cycles-samples", "1", "--out", str(out))
+    assert p.returncode == 0, p.stderr[-2000:]
+    doc = json.loads((out / "results.json").read_text())
+    gt = next(r for r in doc["rows"] if r["method"] == "ground_truth")
+    assert (gt["width"], gt["height"], gt["distance"]) == (32, 18, 1.0)

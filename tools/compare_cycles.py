@@ -577,7 +577,8 @@ def _int_list(text: str) -> list[int]:
 def parse_args(argv):
     ap = argparse.ArgumentParser(description="Compare VAO++ and EEVEE with Cycles' AO pass.")
     ap.add_argument("--size", choices=("test", "full", "tiny"), default="test",
-                    help="demo scene size (tiny = 32 x 18, for the test suite)")
+                    help="scene size: test (96 x 54), full (480 x 270), tiny (32 px wide, for the "
+                         "test suite); a user's --blend keeps its own resolution at full")
     ap.add_argument("--scenes", default="", help="comma-separated demo scene names (default all)")
     ap.add_argument("--blend", action="append", default=[],
                     help="a user's .blend to compare instead (its scene camera and AO distance)")
@@ -668,6 +669,11 @@ def run(argv=None) -> int:
                                        "(the AO distance lives there)")
                 if args.size == "test":
                     build_scenes.set_size(scene, "test")
+                elif args.size == "tiny":
+                    w0, h0 = scene.render.resolution_x, scene.render.resolution_y
+                    scene.render.resolution_x = 32
+                    scene.render.resolution_y = max(1, round(32 * h0 / max(w0, 1)))
+                    scene.render.resolution_percentage = 100
             if args.view_layer and args.view_layer not in scene.view_layers:
                 raise CompareError(f"{label}: no view layer {args.view_layer!r}")
             if scene.camera is None:
