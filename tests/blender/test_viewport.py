@@ -206,7 +206,7 @@ def test_toggle_adds_and_removes_the_draw_handler(scene, addon):
     wm.vaopp_viewport = True
     assert vp._STATE["handler"] is not None
     wm.vaopp_viewport = False
-    assert vp._STATE["handler"] is None and vp._STATE["renderer"] is None
+    assert vp._STATE["handler"] is None and vp._STATE["renderers"] == {}
     assert hasattr(bpy.types, "VAOPP_PT_viewport")
 
 
@@ -236,6 +236,7 @@ def test_draw_handler_body_on_the_stand_in(scene, addon):
                              np.float32).reshape(H, W)
             vp.draw_view(ctx)
         assert vp.status() == f"drawing at {W}x{H} (perspective)", vp.status()
+        assert len(vp._STATE["renderers"]) == 1
         from vaopp_addon.blender.props import settings_from_view_layer
 
         s = settings_from_view_layer(scene.view_layers[0])
@@ -251,4 +252,4 @@ def test_draw_handler_body_on_the_stand_in(scene, addon):
     finally:
         vp.disable()
         off.free()
-    assert vp._STATE["renderer"] is None
+    assert vp._STATE["renderers"] == {}

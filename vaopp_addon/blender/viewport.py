@@ -182,7 +182,8 @@ class ViewportVao:
 
 
 # --- Blender UI: toggle, panel, draw handler ------------------------------------------------------
-_STATE: dict = {"handler": None, "renderer": None, "status": "", "reported": set()}
+# One ViewportVao per viewport region (each keeps resources for its own size).
+_STATE: dict = {"handler": None, "renderers": {}, "status": "", "reported": set()}
 
 
 def unsupported_reason(space) -> str:
@@ -222,9 +223,11 @@ def draw_view(context) -> None:
         from .props import settings_from_view_layer
 
         settings = settings_from_view_layer(context.view_layer)
-        if _STATE["renderer"] is None:
-            _STATE["renderer"] = ViewportVao()
-        r = _STATE["renderer"]
+        region = getattr(context, "region", None)
+        key = region.as_pointer() if region is not None else 0
+        r = _STATE["renderers"].get(key)
+        if r is None:
+            r = _STATE["renderers"][key] = ViewportVao()
         fb = gpu.state.active_framebuffer_get()
         vp = gpu.state.viewport_get()
         ao = r.compute(fb, vp, np.array(rv3d.window_matrix), settings)
@@ -259,9 +262,9 @@ def disable() -> None:
     if _STATE["handler"] is not None:
         bpy.types.SpaceView3D.draw_handler_remove(_STATE["handler"], "WINDOW")
         _STATE["handler"] = None
-    if _STATE["renderer"] is not None:
-        _STATE["renderer"].free()
-        _STATE["renderer"] = None
+    for r in _STATE["renderers"].values():
+        r.free()
+    _STATE["renderers"].clear()
     _STATE["status"] = ""
     _redraw_all()
 
