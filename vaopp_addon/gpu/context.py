@@ -20,7 +20,7 @@ def _init() -> object:
     if "error" in _STATE:
         raise GPUUnavailableError(str(_STATE["error"]))
     try:
-        import bpy  # noqa: F401  (gpu is only importable once bpy is loaded)
+        import bpy  # gpu is only importable once bpy is loaded
         import gpu
     except ImportError as exc:
         _STATE["error"] = f"Blender's gpu module is not importable ({exc.name or exc}): install bpy"
@@ -28,7 +28,10 @@ def _init() -> object:
     try:
         gpu.platform.renderer_get()  # raises when no context exists yet
     except SystemError:
-        init = getattr(gpu, "init", None)
+        init = getattr(gpu, "init", None) if bpy.app.background else None
+        if init is None and not bpy.app.background:
+            raise GPUUnavailableError("Blender has no GPU context here (a render thread, or "
+                                      "Blender still starting up)") from None
         if init is None:
             # bpy 4.x has no gpu.init: its gpu module is unusable in background mode.
             _STATE["error"] = ("Blender's gpu module has no context in background mode and this "
@@ -38,8 +41,8 @@ def _init() -> object:
             init()
             gpu.platform.renderer_get()
         except SystemError as exc:
-            _STATE["error"] = f"gpu.init() failed: {exc}"
-            raise GPUUnavailableError(str(_STATE["error"])) from exc
+            # Not cached: inside Blender a context may exist later (e.g. after start-up).
+            raise GPUUnavailableError(f"gpu.init() failed: {exc}") from exc
     _STATE["module"] = gpu
     return gpu
 
