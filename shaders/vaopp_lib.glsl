@@ -8,6 +8,15 @@
 // Float policy: no isnan/isinf (compilers may fold them under fast-math); finiteness is tested
 // on the bits. Divisions are guarded the way numpy guards them, never by a silent epsilon.
 
+// PRECISE forbids fusing a * b + c into one fma (GPUs do so freely, numpy never): it guards the
+// values that pick a sample's pixel, where one rounding step moves a sample to the neighbour.
+// Blender's Metal translation is not known to accept the keyword, so only GL and Vulkan use it.
+#if defined(GPU_OPENGL) || defined(GPU_VULKAN)
+#  define PRECISE precise
+#else
+#  define PRECISE
+#endif
+
 bool is_finite(float x)
 {
   return (floatBitsToUint(x) & 0x7f800000u) != 0x7f800000u;
@@ -197,7 +206,7 @@ float vao_visibility(sampler2D depth_tx, sampler2D samples_tx, vec3 c, float rs,
                      int set_row)
 {
   float cz = c.z;
-  float uc, vc, ru, rv;
+  PRECISE float uc, vc, ru, rv;
 #ifdef ORTHO
   uc = P.cx1 + P.fx * c.x;
   vc = P.cy1 - P.fy * c.y;
@@ -213,24 +222,24 @@ float vao_visibility(sampler2D depth_tx, sampler2D samples_tx, vec3 c, float rs,
   float inv_ru = 1.0 / ru;
   float inv_rv = 1.0 / rv;
   float inv_rs = 1.0 / rs;
-  float tol = depth_tolerance(cz, inv_rs);
+  PRECISE float tol = depth_tolerance(cz, inv_rs);
   // Padded pixel centres are at fu + 0.5, i.e. fu - 0.5 in image coordinates.
-  float uc_h = uc - 0.5;
-  float vc_h = vc - 0.5;
+  PRECISE float uc_h = uc - 0.5;
+  PRECISE float vc_h = vc - 0.5;
   float sum_free = 0.0;
   float sum_pipe = 0.0;
   for (int i = 0; i < n; i++) {
     vec2 s = texelFetch(samples_tx, ivec2(i, set_row), 0).rg;
     // Snap the sample to the pixel it lands in (padded coordinates: +1 border).
-    float fu = floor(uc + ru * s.x);
-    float fv = floor(vc - rv * s.y);
+    PRECISE float fu = floor(uc + ru * s.x);
+    PRECISE float fv = floor(vc - rv * s.y);
     int iu = int(min(max(fu, 0.0), float(P.width + 1)));
     int iv = int(min(max(fv, 0.0), float(P.height + 1)));
     float d = read_depth_buffer(depth_tx, iu, iv);
     // Where the ray through that pixel centre crosses the disc plane, in Rs units.
     float ssx = (fu - uc_h) * inv_ru;
     float ssy = (vc_h - fv) * inv_rv;
-    float dz = (d - cz) * inv_rs + tol;
+    PRECISE float dz = (d - cz) * inv_rs + tol;
 #ifdef ORTHO
     vec2 tp = pipe_segment(ssx, ssy, 0.0, 0.0, 1.0, dz, true);
 #else
