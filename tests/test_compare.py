@@ -45,6 +45,7 @@ def _run(*args, timeout=300):
 @pytest.mark.blender
 def test_compare_end_to_end_on_a_tiny_scene(tmp_path):
     pytest.importorskip("bpy")
+    pytest.importorskip("matplotlib")
     out = tmp_path / "cmp"
     p = _run("--size", "tiny", "--scenes", "sphere_plane", "--no-eevee", "--no-gpu", "--quick",
              "--gt-samples", "64", "--cycles-samples", "1,4", "--out", str(out))
@@ -78,7 +79,7 @@ def test_compare_bad_input_is_one_line_and_touches_nothing(tmp_path):
     user = tmp_path / "mine"
     user.mkdir()
     (user / "notes.txt").write_text("keep")
-    p = _run("--size", "tiny", "--scenes", "sphere_plane", "--out", str(user))
+    p = _run("--size", "tiny", "--scenes", "sphere_plane", "--no-plots", "--out", str(user))
     assert p.returncode == 2 and "holds other files" in p.stderr
     assert sorted(x.name for x in user.iterdir()) == ["notes.txt"]
     p = _run("--blend", str(tmp_path / "missing.blend"), "--out", str(tmp_path / "b"))
@@ -107,8 +108,44 @@ def test_compare_takes_a_users_blend(tmp_path):
     out = tmp_path / "cmp"
     p = _run("--blend", str(ROOT / "demo_scenes" / "blend" / "sphere_plane.blend"), "--size",
              "tiny", "--no-eevee", "--no-gpu", "--quick", "--gt-samples", "16",
-             "--cycles-samples", "1", "--out", str(out))
+             "--cycles-samples", "1", "--no-plots", "--out", str(out))
     assert p.returncode == 0, p.stderr[-2000:]
+    assert not list(out.glob("*.png"))
     doc = json.loads((out / "results.json").read_text())
     gt = next(r for r in doc["rows"] if r["method"] == "ground_truth")
     assert (gt["width"], gt["height"], gt["distance"]) == (32, 18, 1.0)
+
+
+BUILD_CHECK = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import bpy, build_scenes
+for name, spec in build_scenes.SCENES.items():
+    s = build_scenes.build_scene(name)
+    d = s["vaopp_ao_distance"]
+    assert abs(d - spec.distance) < 1e-6, name
+    assert abs(s.world.light_settings.distance - d) < 1e-6, name  # stored as float32
+    assert s.camera is not None and s.camera.type == "CAMERA", name
+    meshes = [o for o in s.objects if o.type == "MESH"]
+    assert len(meshes) >= 2 and all(o.data.materials for o in meshes), name
+    assert build_scenes.set_size(s, "test") == tuple(s["vaopp_size_test"]), name
+    assert (s.render.resolution_x, s.render.resolution_y) == tuple(s["vaopp_size_test"])
+assert bpy.data.scenes["ortho"].camera.data.type == "ORTHO"
+assert bpy.data.scenes["stereo"].render.use_multiview
+try:
+    build_scenes.build_scene("nope")
+except build_scenes.SceneError as exc:
+    assert "unknown demo scene" in str(exc)
+else:
+    raise AssertionError("no error for an unknown scene")
+print("BUILT", len(build_scenes.SCENES))
+"""
+
+
+@pytest.mark.blender
+def test_every_demo_scene_builds_with_distance_camera_and_materials():
+    pytest.importorskip("bpy")
+    p = subprocess.run([sys.executable, "-c", BUILD_CHECK, str(ROOT / "demo_scenes")],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "BUILT 8" in p.stdout

@@ -151,9 +151,11 @@ def render_passes(bpy, scene, view_layer: str, work: Path, tag: str, log: Path):
 
 
 def ao_of(layer, scene_name: str) -> np.ndarray:
-    p = layer.passes.get("Ambient Occlusion")
+    # 5.x names the pass "Ambient Occlusion", 4.x "AO".
+    p = layer.passes.get("Ambient Occlusion", layer.passes.get("AO"))
     if p is None or "R" not in p:
-        raise CompareError(f"{scene_name}: the render has no Ambient Occlusion pass")
+        raise CompareError(f"{scene_name}: the render has no Ambient Occlusion pass (passes: "
+                           f"{', '.join(sorted(layer.passes))})")
     return np.asarray(p["R"], np.float32)
 
 
@@ -393,7 +395,8 @@ def compare_scene(bpy, scene, label: str, distance: float, args, work: Path, out
             "cost_ratio": (reach["seconds"] / match.seconds
                            if reach["seconds"] and match.seconds > 0 else None),
         }
-        _plots(out, key, vrows, images[view], per_view[view]["mask"])
+        if args.plots:
+            _plots(out, key, vrows, images[view], per_view[view]["mask"])
     return rows, summary
 
 
@@ -598,6 +601,8 @@ def parse_args(argv):
                     help="EEVEE render samples (each costs ~1.5 s at 96 x 54 on llvmpipe)")
     ap.add_argument("--no-gpu", dest="gpu", action="store_false")
     ap.add_argument("--quick", action="store_true", help="fewer VAO++ variants")
+    ap.add_argument("--no-plots", dest="plots", action="store_false",
+                    help="skip the pictures (no matplotlib needed)")
     args = ap.parse_args(argv)
     if args.gt_samples is None:
         args.gt_samples = 512 if args.size == "full" else 1024
@@ -645,6 +650,12 @@ def run(argv=None) -> int:
                 raise CompareError(f"unknown demo scene {n!r}; choose from "
                                    f"{', '.join(build_scenes.SCENES)}")
         jobs = [(n, None) for n in names]
+    if args.plots:
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError as exc:
+            raise CompareError("matplotlib is needed for the pictures: pip install matplotlib, "
+                               "or pass --no-plots") from exc
     with tempfile.TemporaryDirectory(prefix="vaopp_compare_") as tmp:
         for label, blend in jobs:
             with _quiet(log):
@@ -687,8 +698,8 @@ def run(argv=None) -> int:
             "eevee_samples": args.eevee_samples if args.eevee else None,
             "gpu": gpu[1] or "used"}
     write_reports(out, rows, summary, meta)
-    plot = summary_plot(out, rows)
-    _say(f"wrote {out / 'table.md'}, {out / 'results.csv'}, {out / MARKER}, {plot}")
+    plot = f", {summary_plot(out, rows)}" if args.plots else ""
+    _say(f"wrote {out / 'table.md'}, {out / 'results.csv'}, {out / MARKER}{plot}")
     return 0
 
 
