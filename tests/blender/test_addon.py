@@ -223,3 +223,23 @@ def test_work_from_the_render_thread_waits_for_the_main_thread(addon):
     assert seen["gpu"][0] is None and "main thread" in seen["gpu"][1]
     render_mod._drain()
     assert ran == [threading.main_thread().name]
+
+
+def test_match_cycles_operator_sets_the_look_from_the_world_distance(scene):
+    from vaopp_addon.core.match_cycles import match_cycles
+
+    if scene.world is None:
+        scene.world = bpy.data.worlds.new("World")
+    scene.world.light_settings.distance = 2.5
+    vl = scene.view_layers[0]
+    vl.vaopp.intensity = 0.7  # not part of the match: must stay
+    with bpy.context.temp_override(scene=scene, view_layer=vl):
+        assert bpy.ops.vaopp.match_cycles() == {"FINISHED"}
+    want = match_cycles(2.5, Settings(intensity=0.7))
+    assert vl.vaopp.radius == pytest.approx(want.radius)
+    assert vl.vaopp.thickness == pytest.approx(want.thickness)
+    assert vl.vaopp.power == pytest.approx(want.power)
+    assert vl.vaopp.intensity == pytest.approx(0.7)
+    with bpy.context.temp_override(scene=scene, view_layer=vl):
+        assert bpy.ops.vaopp.match_cycles(distance=0.5) == {"FINISHED"}
+    assert vl.vaopp.radius == pytest.approx(match_cycles(0.5).radius)

@@ -9,10 +9,11 @@ The property lists are generated from the schema, so a new parameter shows up on
 # No "from __future__ import annotations": bpy evaluates property annotations itself.
 import bpy
 from bl_operators.presets import AddPresetBase
-from bpy.props import EnumProperty
+from bpy.props import EnumProperty, FloatProperty
 from bpy.types import Menu, Operator, Panel
 
-from ..core.settings import PRESET_LABELS, PRESETS, SCHEMA
+from ..core.match_cycles import match_cycles
+from ..core.settings import PRESET_LABELS, PRESETS, SCHEMA, SettingsError
 from . import render
 from .props import ARTISTIC, QUALITY, ensure_passes
 
@@ -82,6 +83,7 @@ class VAOPP_PT_view_layer(Panel):
         if s.enabled and missing:
             layout.label(text=f"Missing pass: {', '.join(missing)}", icon="ERROR")
             layout.operator("vaopp.enable_passes", icon="RENDERLAYERS")
+        layout.operator("vaopp.match_cycles", icon="SHADING_RENDERED")
         for name in ARTISTIC:
             if name in _LUMINANCE_DETAIL:
                 continue
@@ -98,6 +100,42 @@ class VAOPP_PT_view_layer(Panel):
         if st:
             layout.label(text=f"Last render: {st['seconds']['total']:.2f} s, {st['backend']}, "
                               f"{st['samples_per_pixel']:.1f} samples/px", icon="INFO")
+
+
+class VAOPP_OT_match_cycles(Operator):
+    """Set this view layer's look (radius, thickness, power, presence) to approximate Cycles' AO
+    pass at the World's AO distance (fitted on the demo scenes; see the README)"""
+
+    bl_idname = "vaopp.match_cycles"
+    bl_label = "Match Cycles AO Distance"
+    bl_options = {"REGISTER", "UNDO"}
+
+    distance: FloatProperty(name="AO Distance", description="Cycles' AO distance (World > "
+                            "Ambient Occlusion > Distance); 0 reads it from the scene's World",
+                            default=0.0, min=0.0, unit="LENGTH")
+
+    def execute(self, context):
+        from .props import settings_from_view_layer
+
+        d = self.distance
+        if d <= 0:
+            world = context.scene.world
+            if world is None:
+                self.report({"ERROR"}, "VAO++: the scene has no World to read the AO distance "
+                            "from; give a distance")
+                return {"CANCELLED"}
+            d = world.light_settings.distance
+        vl = context.view_layer
+        try:
+            matched = match_cycles(d, settings_from_view_layer(vl))
+        except SettingsError as exc:
+            self.report({"ERROR"}, f"VAO++: {exc}")
+            return {"CANCELLED"}
+        for name in ARTISTIC:  # match_cycles changes only artistic (view layer) values
+            setattr(vl.vaopp, name, getattr(matched, name))
+        self.report({"INFO"}, f"VAO++: matched Cycles AO distance {d:g} (radius "
+                    f"{matched.radius:g}, thickness {matched.thickness:g})")
+        return {"FINISHED"}
 
 
 class VAOPP_OT_enable_passes(Operator):
@@ -190,7 +228,7 @@ class VAOPP_PT_render(Panel):
                      "Off on every view layer (View Layer properties > VAO++)")
 
 
-CLASSES = (VAOPP_OT_toggle, VAOPP_OT_enable_passes, VAOPP_OT_factory_preset,
+CLASSES = (VAOPP_OT_toggle, VAOPP_OT_match_cycles, VAOPP_OT_enable_passes, VAOPP_OT_factory_preset,
            VAOPP_MT_presets, VAOPP_OT_add_preset, VAOPP_PT_view_layer, VAOPP_PT_render)
 
 
