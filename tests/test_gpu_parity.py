@@ -30,9 +30,8 @@ def compute_gpu(*a, **k):
     return compute_vao_gpu(*a, **k)
 
 
-def assert_parity(depth, cam, s, normal=None, color=None, numpy_errstate=None):
-    with np.errstate(**(numpy_errstate or {})):
-        ref = compute_vao(depth, cam, s, normal=normal, color=color)
+def assert_parity(depth, cam, s, normal=None, color=None):
+    ref = compute_vao(depth, cam, s, normal=normal, color=color)
     got = compute_gpu(depth, cam, s, normal=normal, color=color)
     assert got.ao.dtype == np.float32 and got.ao.shape == ref.ao.shape
     assert np.isfinite(got.ao).all()
@@ -143,11 +142,7 @@ def test_parity_hard_depths_and_normals():
     nrm[10:14, 10:30] *= -1  # back-facing normals
     nrm[20:22, 40:60] *= 1e-4  # too short: reconstructed
     for kw in ({}, FEATURES["plain"], FEATURES["greedy_basic"]):
-        # The numpy reference's reconstruct_normals warns on +-inf depths (inf - inf between
-        # neighbour positions, masked afterwards; reported to the core's owner): only that
-        # warning is silenced here, and only for the reference.
-        ref, got = assert_parity(depth, cam, Settings(**kw), normal=nrm,
-                                 numpy_errstate={"invalid": "ignore"})
+        ref, got = assert_parity(depth, cam, Settings(**kw), normal=nrm)
         assert got.ao[~np.isfinite(depth) | (depth <= 0)].min() == 1.0
 
 
@@ -256,7 +251,6 @@ def test_property_hard_inputs_match_numpy(data):
                  culling=data.draw(st.sampled_from(["OFF", "GREEDY", "CAREFUL"])),
                  blur=data.draw(st.sampled_from(["OFF", "BASIC", "ENHANCED"])),
                  offscreen=data.draw(st.sampled_from(["OPEN", "CLAMP"])))
-    # See test_parity_hard_depths_and_normals for the reference's +-inf warning.
-    ref, got = assert_parity(depth, cam, s, normal=normal, numpy_errstate={"invalid": "ignore"})
+    ref, got = assert_parity(depth, cam, s, normal=normal)
     invalid = ~(np.isfinite(depth) & (depth > 0) & (depth < 1e9))
     assert (got.ao[invalid] == 1).all()

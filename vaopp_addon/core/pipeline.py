@@ -40,7 +40,7 @@ class VaoResult:
 
 
 # --- input validation --------------------------------------------------------------------------
-def _as_float_image(a: Any, name: str, channels: tuple[int, ...] | None) -> np.ndarray:
+def as_float_image(a: Any, name: str, channels: tuple[int, ...] | None) -> np.ndarray:
     arr = np.asarray(a)
     if arr.dtype.kind != "f":
         raise InputError(f"{name} must be a floating-point image, got dtype {arr.dtype}")
@@ -58,7 +58,7 @@ def _as_float_image(a: Any, name: str, channels: tuple[int, ...] | None) -> np.n
     return arr
 
 
-def _check_camera(camera: Any, w: int, h: int) -> Camera:
+def check_camera(camera: Any, w: int, h: int) -> Camera:
     if isinstance(camera, dict):
         try:
             camera = Camera.from_dict(camera)
@@ -272,18 +272,18 @@ def compute_vao(depth: Any, camera: Any, settings: Settings | dict | None = None
         settings = Settings(**settings)
     s = settings
     t0 = time.perf_counter()
-    depth = _as_float_image(depth, "depth", None)
+    depth = as_float_image(depth, "depth", None)
     h, w = depth.shape
-    camera = _check_camera(camera, w, h)
+    camera = check_camera(camera, w, h)
     if normal is not None:
-        normal = _as_float_image(normal, "normal", (3, 4))[..., :3]
+        normal = as_float_image(normal, "normal", (3, 4))[..., :3]
         if normal.shape[:2] != (h, w):
             raise InputError(f"normal is {normal.shape[1]}x{normal.shape[0]} but depth is {w}x{h}")
     lum = s.luminance
     if lum == "OFF":
         color = None  # never read (or even converted) when luminance sensitivity is off
     if color is not None:
-        color = _as_float_image(color, "color", (3, 4))
+        color = as_float_image(color, "color", (3, 4))
         if color.shape[:2] != (h, w):
             raise InputError(f"color is {color.shape[1]}x{color.shape[0]} but depth is {w}x{h}")
     if lum == "ON" and color is None:
@@ -429,7 +429,7 @@ def compute_vao(depth: Any, camera: Any, settings: Settings | dict | None = None
 def apply_vao(color: Any, ao: np.ndarray, settings: Settings | None = None) -> np.ndarray:
     """The image with VAO++ applied: color * (ao + tint * (1 - ao)); alpha unchanged."""
     s = settings or Settings()
-    c = _as_float_image(color, "color", (3, 4))
+    c = as_float_image(color, "color", (3, 4))
     a = np.asarray(ao, F32)
     if a.shape != c.shape[:2]:
         raise InputError(f"AO is {a.shape[1]}x{a.shape[0]} but the image is "

@@ -258,18 +258,18 @@ def compute_vao_gpu(depth: Any, camera: Any, settings: Settings | dict | None = 
     elif isinstance(settings, dict):
         settings = Settings(**settings)
     s = settings
-    depth = CP._as_float_image(depth, "depth", None)
+    depth = CP.as_float_image(depth, "depth", None)
     h, w = depth.shape
-    camera = CP._check_camera(camera, w, h)
+    camera = CP.check_camera(camera, w, h)
     if normal is not None:
-        normal = CP._as_float_image(normal, "normal", (3, 4))[..., :3]
+        normal = CP.as_float_image(normal, "normal", (3, 4))[..., :3]
         if normal.shape[:2] != (h, w):
             raise CP.InputError(f"normal is {normal.shape[1]}x{normal.shape[0]} but depth is "
                                 f"{w}x{h}")
     if s.luminance == "OFF":
         color = None  # never read (or even checked) when luminance sensitivity is off, as numpy
     if color is not None:
-        color = CP._as_float_image(color, "color", (3, 4))
+        color = CP.as_float_image(color, "color", (3, 4))
         if color.shape[:2] != (h, w):
             raise CP.InputError(f"color is {color.shape[1]}x{color.shape[0]} but depth is "
                                 f"{w}x{h}")
