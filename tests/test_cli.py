@@ -261,15 +261,35 @@ def test_gpu_backend_used_when_it_works(tmp_path, capsys, monkeypatch):
     assert rc == 0 and calls == [(H, W)] and "backend gpu" in err
 
 
-def test_auto_skips_software_gpu(tmp_path, capsys, monkeypatch):
+def test_auto_uses_a_software_gpu(tmp_path, capsys, monkeypatch):
+    # llvmpipe runs the GLSL path faster than numpy with identical AO: auto takes it.
     import vaopp_addon.gpu as gpu_pkg
+    from vaopp_addon.core import compute_vao
 
-    monkeypatch.setattr(gpu_pkg, "gpu_available",
+    monkeypatch.setattr(gpu_pkg, "auto_gpu",
                         lambda: (True, "llvmpipe (LLVM 15.0.6, 256 bits)"), raising=False)
-    monkeypatch.setattr(cli, "_gpu_backend", lambda: pytest.fail("auto ran the software GPU"))
+    calls = []
+
+    def fake_gpu(depth, camera, settings, **kw):
+        calls.append(1)
+        res = compute_vao(depth, camera, settings, **kw)
+        res.stats["backend"] = "gpu"
+        return res
+
+    monkeypatch.setattr(cli, "_gpu_backend", lambda: fake_gpu)
     src = write_scene(tmp_path / "in.exr")
     rc, _, err = run(["apply", src, "-o", tmp_path / "o.exr"], capsys)
-    assert rc == 0 and "backend numpy (gpu is a software renderer, llvmpipe" in err
+    assert rc == 0 and calls and "backend gpu" in err
+
+
+def test_auto_says_why_it_used_numpy(tmp_path, capsys, monkeypatch):
+    import vaopp_addon.gpu as gpu_pkg
+
+    monkeypatch.setattr(gpu_pkg, "auto_gpu", lambda: (False, "no GPU context"), raising=False)
+    monkeypatch.setattr(cli, "_gpu_backend", lambda: pytest.fail("auto ran without a GPU"))
+    src = write_scene(tmp_path / "in.exr")
+    rc, _, err = run(["apply", src, "-o", tmp_path / "o.exr"], capsys)
+    assert rc == 0 and "backend numpy (gpu not available: no GPU context" in err
 
 
 def test_progress_bar_only_on_a_tty():
@@ -395,7 +415,9 @@ def test_module_entry_point_exit_codes(tmp_path):
 
 
 def test_probe_noise_silenced_then_restored(capfd):
-    with cli._silenced_fds():
+    from vaopp_addon.gpu import silenced_fds
+
+    with silenced_fds():
         os.write(1, b"EGL noise\n")
         os.write(2, b"Vulkan noise\n")
     os.write(2, b"after\n")

@@ -445,7 +445,7 @@ def _plots(out: Path, key: str, rows: list[Row], images: dict[str, np.ndarray],
             a.set_title(f"{n} - truth", fontsize=9)
             a.axis("off")
         fig.colorbar(im, ax=axs[0].tolist(), shrink=0.8)
-        fig.savefig(out / f"heat_{_safe(key)}.png", dpi=90)
+        fig.savefig(out / f"heat_{_safe(key)}.png", dpi=90, bbox_inches="tight")
         plt.close(fig)
 
 

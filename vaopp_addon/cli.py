@@ -11,7 +11,6 @@ Errors an artist can cause (bad file, bad camera, bad value) print one line
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import sys
@@ -207,41 +206,14 @@ def _gpu_backend():
     return compute_vao_gpu
 
 
-SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
-
-
-@contextlib.contextmanager
-def _silenced_fds():
-    """Blender's C code prints EGL/Vulkan probing noise straight to fds 1 and 2 while the GPU
-    context is made; in auto mode the outcome is reported in one line instead."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = [os.dup(1), os.dup(2)]
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            os.dup2(null.fileno(), 2)
-        yield
-    finally:
-        for fd, copy in zip((1, 2), saved, strict=True):
-            os.dup2(copy, fd)
-            os.close(copy)
-
-
 def _gpu_auto_veto() -> str | None:
-    """Why auto should not use the GPU here, or None. A software OpenGL (Mesa llvmpipe) runs
-    the GLSL path on the CPU: measured 2.5 s vs numpy's 1.2 s at 1920x1080 on 2 cores."""
+    """Why auto should not use the GPU here, or None (the policy is vaopp_addon.gpu.auto_gpu)."""
     try:
-        from .gpu import gpu_available
+        from .gpu import auto_gpu
     except ImportError as exc:
         return f"gpu not available: {exc}"
-    with _silenced_fds():
-        ok, info = gpu_available()
-    if not ok:
-        return f"gpu not available: {info}"
-    if any(k in info.lower() for k in SOFTWARE_RENDERERS):
-        return f"gpu is a software renderer, {info}; --backend gpu forces it"
-    return None
+    ok, info = auto_gpu()
+    return None if ok else f"gpu not available: {info}"
 
 
 def run_layer(layer, camera: Camera, settings: Settings, progress: Progress, state: dict):

@@ -214,7 +214,7 @@ def test_work_from_the_render_thread_waits_for_the_main_thread(addon):
 
     def job():
         render_mod._run_on_main(lambda: ran.append(threading.current_thread().name))
-        seen["gpu"] = render_mod._gpu_compute(auto=False)
+        seen["gpu"] = render_mod._gpu_compute()
 
     t = threading.Thread(target=job, name="render-job")
     t.start()

@@ -324,7 +324,7 @@ def test_unsupported_engine_is_reported(scene, tmp_path, capfd):
 
 
 def test_forced_gpu_without_gpu_keeps_the_plain_frame(scene, tmp_path, capfd, addon):
-    if addon.vaopp_addon.blender.render._gpu_compute(auto=False)[0] is not None:
+    if addon.vaopp_addon.blender.render._gpu_compute()[0] is not None:
         pytest.skip("a GPU context exists here (bpy 5.x): test_gpu_backend covers it")
     vl = _corner(scene, tmp_path)
     scene.vaopp.backend = "GPU"
@@ -335,7 +335,7 @@ def test_forced_gpu_without_gpu_keeps_the_plain_frame(scene, tmp_path, capfd, ad
 
 
 def test_gpu_backend(scene, tmp_path, addon, capsys):
-    if addon.vaopp_addon.blender.render._gpu_compute(auto=False)[0] is None:
+    if addon.vaopp_addon.blender.render._gpu_compute()[0] is None:
         pytest.skip("no GPU context here (bpy 4.2 in background mode)")
     vl = _corner(scene, tmp_path)
     scene.vaopp.backend = "GPU"
@@ -355,3 +355,13 @@ def test_never_touches_a_file_this_render_did_not_write(scene, tmp_path, addon):
     render_mod.STATE.t0 = 2e9
     assert render_mod.produced_path(scene, 1, "", "") is None
     assert old.read_bytes() == b"not ours"
+
+
+def test_auto_backend_uses_the_gpu_where_a_context_exists(scene, tmp_path, addon, capsys):
+    render_mod = addon.vaopp_addon.blender.render
+    gpu_here = render_mod._gpu_compute()[0] is not None
+    vl = _corner(scene, tmp_path)
+    scene.vaopp.backend = "AUTO"
+    _render(scene)
+    assert render_mod.STATE.last_stats[vl.name]["backend"] == ("gpu" if gpu_here else "numpy")
+    assert gpu_here == (bpy.app.version >= (5, 0, 0))  # bpy 5.x headless: gpu.init (llvmpipe)

@@ -21,7 +21,6 @@ A failure leaves Blender's own frame untouched and prints / shows one line namin
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import os
 import queue
@@ -196,32 +195,7 @@ def precheck(scene, view_layer) -> str | None:
 
 
 # --- backend ------------------------------------------------------------------------------------
-SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
-
-
-@contextlib.contextmanager
-def _silenced_fds():
-    """Blender's C code prints EGL probing noise straight to fds 1 and 2 while a GPU context is
-    made; the outcome is reported in one line instead (as the CLI does)."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    try:
-        saved = [os.dup(1), os.dup(2)]
-    except OSError:  # no real fds (embedded consoles): nothing to silence
-        yield
-        return
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            os.dup2(null.fileno(), 2)
-        yield
-    finally:
-        for fd, copy in zip((1, 2), saved, strict=True):
-            os.dup2(copy, fd)
-            os.close(copy)
-
-
-def _gpu_compute(auto: bool):
+def _gpu_compute():
     """(compute_vao_gpu, None) when the GPU path should run here, else (None, reason)."""
     if not _on_main_thread():
         return None, ("a GPU context exists only on Blender's main thread (this render runs "
@@ -231,17 +205,12 @@ def _gpu_compute(auto: bool):
         # shaders but gave wrong AO in a test (bpy 4.2.23, up to 0.44 off numpy): never use it.
         return None, "Blender 4.x has no usable GPU context in background mode"
     try:
-        from ..gpu import compute_vao_gpu, gpu_available
+        from ..gpu import auto_gpu, compute_vao_gpu
     except ImportError as exc:
         return None, f"the GPU path is not available in this build ({exc})"
-    with _silenced_fds():
-        ok, info = gpu_available()
+    ok, info = auto_gpu()  # the one Auto policy (software OpenGL included: measured faster)
     if not ok:
         return None, info
-    if auto and any(k in info.lower() for k in SOFTWARE_RENDERERS):
-        # Software OpenGL runs the shaders on the CPU: slower than numpy (the CLI measured 2.5 s
-        # vs 1.2 s at 1080p on 2 cores). Backend GPU still forces it.
-        return None, f"the GPU is a software renderer ({info}); Backend GPU forces it"
     return compute_vao_gpu, None
 
 
@@ -249,7 +218,7 @@ def compute(depth, camera, settings, normal, color, progress=None):
     """AO through the backend the settings ask for (Render > VAO++ > Backend)."""
     if settings.backend in ("AUTO", "GPU"):
         auto = settings.backend == "AUTO"
-        fn, why = _gpu_compute(auto)
+        fn, why = _gpu_compute()
         if fn is not None:
             try:
                 return fn(depth, camera, settings, normal=normal, color=color,

@@ -2,7 +2,7 @@
 Blender). Importing this package needs neither bpy nor a GPU; ``gpu_available()`` says whether
 the path can run here and why not."""
 
-from .context import GPUUnavailableError, gpu_available
+from .context import GPUUnavailableError, auto_gpu, gpu_available, silenced_fds
 
 
 def compute_vao_gpu(*args, **kwargs):
@@ -13,4 +13,4 @@ def compute_vao_gpu(*args, **kwargs):
     return _impl(*args, **kwargs)
 
 
-__all__ = ["GPUUnavailableError", "compute_vao_gpu", "gpu_available"]
+__all__ = ["GPUUnavailableError", "auto_gpu", "compute_vao_gpu", "gpu_available", "silenced_fds"]
