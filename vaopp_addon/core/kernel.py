@@ -120,18 +120,28 @@ def prepare_normals(normal_c: np.ndarray | None, pos_c: np.ndarray, ortho: bool,
     """Unit view-space normals (N x 3) for the valid pixels: the pass where it is usable,
     reconstructed from depth where it is missing, NaN or (near) zero. ``reconstruct()`` returns
     the reconstructed normals of the same pixels (computed only when needed).
-    Returns (normals, number reconstructed)."""
+    Returns (normals, number reconstructed).
+
+    Same result as normalising, then orient_normals: the facing test only needs the sign of
+    n . p (n . z for ortho), so one scale factor (+-1/|n|) per pixel does both.
+    """
     if normal_c is None:
         return reconstruct(), len(pos_c)
     n = normal_c.astype(np.float32, copy=False)
     with np.errstate(invalid="ignore", over="ignore"):
         ln = np.sqrt(dot3(n, n))
-    usable = np.isfinite(ln) & (ln > 1e-3)
-    nn = np.where(usable[:, None], n / np.where(usable, ln, 1)[:, None], 0).astype(np.float32)
+        usable = np.isfinite(ln) & (ln > 1e-3)
+        facing = n[:, 2] if ortho else dot3(n, pos_c)
+        flip = facing > 0
+    scale = np.where(usable, F32(1) / np.where(usable, ln, F32(1)), F32(0))
+    scale = np.where(flip, -scale, scale)
     n_bad = int(len(usable) - usable.sum())
+    if n_bad:  # zero the unusable ones first: inf * 0 would be NaN
+        n = np.where(usable[:, None], n, F32(0))
+    nn = n * scale[:, None]
     if n_bad:
         nn = np.where(usable[:, None], nn, reconstruct())
-    return orient_normals(nn, _view_dirs(pos_c, ortho)), n_bad
+    return nn.astype(np.float32, copy=False), n_bad
 
 
 def tangent_sphere(p: np.ndarray, n: np.ndarray, radius: float, fy: float, max_radius_px: float,

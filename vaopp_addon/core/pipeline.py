@@ -8,6 +8,7 @@ sensitivity, and background pixels never reach the sample loop.
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -209,6 +210,23 @@ def _run_groups(fr: _Frame, items: np.ndarray, classes: np.ndarray, counts: np.n
     return out
 
 
+def _parallel_ranges(pool: ThreadPoolExecutor, n: int, fn, min_size: int = 65536) -> list:
+    """fn(lo, hi) over consecutive ranges of 0..n on the pool, results in order."""
+    k = max(1, min(pool._max_workers * 2, n // min_size))
+    bounds = [n * i // k for i in range(k + 1)]
+    return list(pool.map(fn, bounds[:-1], bounds[1:]))
+
+
+def _parallel_bands(pool: ThreadPoolExecutor, h: int, halo: int, fn, min_rows: int = 64):
+    """fn(r0, r1, lo, hi) -> rows lo..hi of the result, computed from rows r0..r1 (the band plus
+    `halo` rows each side); bands run on the pool and are stacked. Identical to one band."""
+    k = max(1, min(pool._max_workers * 2, h // min_rows))
+    bounds = [h * i // k for i in range(k + 1)]
+    jobs = [(max(0, lo - halo), min(h, hi + halo), lo, hi)
+            for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
+    return np.concatenate(list(pool.map(lambda j: fn(*j), jobs)), axis=0)
+
+
 # --- culling pre-pass ---------------------------------------------------------------------------
 def cull_prepass(fr: _Frame, valid: np.ndarray, index_of: np.ndarray,
                  pool: ThreadPoolExecutor) -> tuple[np.ndarray, float]:
@@ -300,16 +318,32 @@ def compute_vao(depth: Any, camera: Any, settings: Settings | dict | None = None
         if n_valid and s.intensity > 0:
             flat = np.flatnonzero(valid)
             rows, cols = np.divmod(flat, w)
-            pos_c = view_positions_at(depth.ravel()[flat], rows, cols, w, h, camera)
+            depth_flat = depth.ravel()
+            normal_flat = normal.reshape(-1, 3) if normal is not None else None
+            rec_lock = threading.Lock()
+            rec_cache: list[np.ndarray] = []
 
-            def reconstruct():
-                # Invalid depths become a finite stand-in; reconstruct_normals masks them anyway.
-                full = view_positions(np.where(valid, depth, F32(1)), camera)
-                return K.reconstruct_normals(full, valid, camera.is_ortho).reshape(-1, 3)[flat]
+            def reconstruct_all() -> np.ndarray:
+                with rec_lock:  # computed once, only if some chunk needs it
+                    if not rec_cache:
+                        # Invalid depths become a finite stand-in; reconstruct_normals masks them.
+                        full = view_positions(np.where(valid, depth, F32(1)), camera)
+                        rec = K.reconstruct_normals(full, valid, camera.is_ortho)
+                        rec_cache.append(rec.reshape(-1, 3)[flat])
+                    return rec_cache[0]
 
-            nv = (normals_to_view(normal.reshape(-1, 3)[flat], camera)
-                  if normal is not None else None)
-            nrm_c, n_rec = K.prepare_normals(nv, pos_c, camera.is_ortho, reconstruct)
+            def prepare(lo: int, hi: int):
+                f = flat[lo:hi]
+                p = view_positions_at(depth_flat[f], rows[lo:hi], cols[lo:hi], w, h, camera)
+                nv = normals_to_view(normal_flat[f], camera) if normal_flat is not None else None
+                nrm, bad = K.prepare_normals(nv, p, camera.is_ortho,
+                                             lambda: reconstruct_all()[lo:hi])
+                return p, nrm, bad
+
+            parts = _parallel_ranges(pool, n_valid, prepare)
+            pos_c = np.concatenate([q[0] for q in parts])
+            nrm_c = np.concatenate([q[1] for q in parts])
+            n_rec = sum(q[2] for q in parts)
             stages["normals_reconstructed"] = n_rec > 0
             decisions["normals"] = ("reconstructed from depth" if normal is None else
                                     f"from the Normal pass ({n_rec} pixels reconstructed)")
@@ -372,15 +406,23 @@ def compute_vao(depth: Any, camera: Any, settings: Settings | dict | None = None
             decisions["vao"] = ("skipped (no valid pixels)" if not n_valid
                                 else "skipped (intensity 0)")
 
-    # Low-pass filter matched to the 3x3 interleave.
-    stages["blur"] = s.blur != "OFF" and stages.get("vao", False)
-    if stages["blur"]:
-        if s.blur == "BASIC":
-            ao_raw = K.blur_basic(ao_raw, depth, valid, s.radius)
-        else:
-            ao_raw = K.blur_enhanced(ao_raw, depth, valid, s.radius, s.blur_size,
-                                     s.blur_sharpness)
-        t0 = lap("blur", t0)
+        # Low-pass filter matched to the 3x3 interleave, in row bands on the pool.
+        stages["blur"] = s.blur != "OFF" and stages.get("vao", False)
+        if stages["blur"]:
+            src = ao_raw
+
+            def blur_band(r0: int, r1: int, lo: int, hi: int) -> np.ndarray:
+                a, d, v = src[r0:r1], depth[r0:r1], valid[r0:r1]
+                if s.blur == "BASIC":
+                    out = K.blur_basic(a, d, v, s.radius)
+                else:
+                    out = K.blur_enhanced(a, d, v, s.radius, s.blur_size, s.blur_sharpness)
+                return out[lo - r0:hi - r0]
+
+            halo = 1 if s.blur == "BASIC" else s.blur_size // 2
+            ao_raw = _parallel_bands(pool, h, halo, blur_band)
+            t0 = lap("blur", t0)
+
 
     ao = K.final_mapping(ao_raw, s.presence, s.power, s.intensity) if stages["vao"] else ao_raw
     ao = np.where(valid, ao, F32(1)).astype(F32)
