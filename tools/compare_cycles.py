@@ -12,7 +12,7 @@ and scores each on valid pixels (Depth < 1e9, |Normal| > 0.999) with RMSE, MAE a
 
 All Cycles renders use 0 light bounces (the AO pass is computed at the first hit only; bounces
 only cost time). Pixels whose samples saw two surfaces (|Normal| < 0.999: silhouettes and creases,
-about 5-20% of the pixels at 96 x 54) are left out of the scores.
+10-30% of the surface pixels at 96 x 54) are left out of the scores.
 The scene is changed in memory only; a user's .blend is never saved.
 
     .venv/bin/python tools/compare_cycles.py --size test [--scenes a,b] [--out DIR]

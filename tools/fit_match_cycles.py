@@ -8,7 +8,7 @@ fitted at the default quality (Settings(), numpy) by an exhaustive search over t
 Objective (the issue's goal): the worst ratio VAO++ RMSE / EEVEE RMSE over the scenes, and the
 mean RMSE to break ties (scenes without an EEVEE reference count by RMSE only).
 
-    .venv/bin/python tools/fit_match_cycles.py out/compare [--json fit.json]
+    .venv/bin/python tools/fit_match_cycles.py out/compare_test [out/compare_full ...] [--cv]
 """
 
 from __future__ import annotations
@@ -37,19 +37,29 @@ GRIDS = {
     "presence": [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0],
 }
 
+# --near: a finer grid around the committed constants, for refits on larger images.
+GRIDS_NEAR = {
+    "k": [0.9, 1.0, 1.1, 1.2, 1.3, 1.4],
+    "thickness": [0.02, 0.03, 0.05, 0.075, 0.1, 0.15],
+    "power": [0.8, 0.9, 1.0, 1.1, 1.2, 1.4],
+    "presence": [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9],
+}
 
-def load(folder: Path) -> list[dict]:
-    files = sorted((folder / "inputs").glob("*.npz"))
-    if not files:
-        raise SystemExit(f"fit_match_cycles: error: no {folder}/inputs/*.npz "
-                         "(run tools/compare_cycles.py first)")
+
+def load(folders: list[Path]) -> list[dict]:
+    files = [f for folder in folders for f in sorted((folder / "inputs").glob("*.npz"))]
+    for folder in folders:
+        if not list((folder / "inputs").glob("*.npz")):
+            raise SystemExit(f"fit_match_cycles: error: no {folder}/inputs/*.npz "
+                             "(run tools/compare_cycles.py first)")
     cases = []
     for f in files:
         z = np.load(f)
         ev = z["eevee"]
         gt, mask = z["gt"], z["mask"]
-        cases.append({"key": str(z["key"]), "depth": z["depth"], "normal": z["normal"],
-                      "gt": gt, "mask": mask, "distance": float(z["distance"]),
+        size = f"{gt.shape[1]}x{gt.shape[0]}"
+        cases.append({"key": f"{size}:{z['key']}", "depth": z["depth"], "normal": z["normal"],
+                      "gt": gt, "mask": mask, "gt_v": gt[mask], "distance": float(z["distance"]),
                       "camera": Camera.from_dict(json.loads(str(z["camera"]))),
                       "eevee_rmse": rmse(ev, gt, mask) if ev.shape == gt.shape else None})
     return cases
@@ -69,8 +79,9 @@ def raw_table(cases: list[dict], base: Settings) -> dict:
     n = len(GRIDS["k"]) * len(GRIDS["thickness"])
     for i, (k, t) in enumerate(itertools.product(GRIDS["k"], GRIDS["thickness"])):
         p = {"k": k, "thickness": t, "power": 1.0, "presence": 0.0}
+        # Only the scored pixels: the grid search maps and scores these vectors.
         table[k, t] = [compute_vao(c["depth"], c["camera"], settings_for(p, c["distance"], base),
-                                   normal=c["normal"]).ao for c in cases]
+                                   normal=c["normal"]).ao[c["mask"]] for c in cases]
         if i % 16 == 15:
             print(f"  raw AO {i + 1}/{n}", flush=True)
     return table
@@ -87,7 +98,7 @@ def search(table: dict, cases: list[dict], idx: list[int]) -> tuple[dict, float,
     sub = [cases[i] for i in idx]
     for (k, t), aos in table.items():
         for pw, pr in itertools.product(GRIDS["power"], GRIDS["presence"]):
-            errs = [rmse(K.final_mapping(aos[i], pr, pw, 1.0), cases[i]["gt"], cases[i]["mask"])
+            errs = [rmse(K.final_mapping(aos[i], pr, pw, 1.0)[None], cases[i]["gt_v"][None])
                     for i in idx]
             ratios = _ratios(errs, sub)
             mean = float(np.mean(errs))
@@ -121,11 +132,14 @@ def fit(cases: list[dict], cv: bool = False, base: Settings | None = None) -> di
            "start": {"params": start, "rmse": dict(zip(keys, start_errs, strict=True))},
            "grids": GRIDS}
     if cv:  # leave one scene (both eyes of a stereo scene) out
-        scenes = list(dict.fromkeys(k.split("/")[0] for k in keys))
+        def scene_of(key: str) -> str:  # "480x270:stereo/left" -> "stereo" (all sizes, eyes)
+            return key.split(":")[-1].split("/")[0]
+
+        scenes = list(dict.fromkeys(scene_of(k) for k in keys))
         out["cross_validation"] = {}
         for s in scenes:
-            train = [i for i, k in enumerate(keys) if k.split("/")[0] != s]
-            test = [i for i, k in enumerate(keys) if k.split("/")[0] == s]
+            train = [i for i, k in enumerate(keys) if scene_of(k) != s]
+            test = [i for i, k in enumerate(keys) if scene_of(k) == s]
             q, _, _ = search(table, cases, train)
             for i, e in zip(test, evaluate(q, [cases[i] for i in test], base), strict=True):
                 out["cross_validation"][keys[i]] = {"params": q, "rmse": e,
@@ -135,13 +149,18 @@ def fit(cases: list[dict], cv: bool = False, base: Settings | None = None) -> di
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("folder", help="a tools/compare_cycles.py output folder")
+    ap.add_argument("folders", nargs="+", help="tools/compare_cycles.py output folders")
     ap.add_argument("--json", default="", help="write the fit here")
+    ap.add_argument("--near", action="store_true",
+                    help="search the finer grid around the committed constants")
     ap.add_argument("--cv", action="store_true",
                     help="also leave one scene out: fit on the others, score the held-out one")
     args = ap.parse_args(argv)
-    cases = load(Path(args.folder))
+    cases = load([Path(f) for f in args.folders])
     print(f"fitting on {len(cases)} views: {', '.join(c['key'] for c in cases)}", flush=True)
+    if args.near:
+        GRIDS.clear()
+        GRIDS.update(GRIDS_NEAR)
     result = fit(cases, cv=args.cv)
     print(json.dumps(result, indent=1))
     if args.json:
