@@ -40,7 +40,7 @@ GRIDS = {
 # --near: a finer grid around the committed constants, for refits on larger images.
 GRIDS_NEAR = {
     "k": [0.9, 1.0, 1.1, 1.2, 1.3, 1.4],
-    "thickness": [0.02, 0.03, 0.05, 0.075, 0.1, 0.15],
+    "thickness": [0.005, 0.01, 0.02, 0.03, 0.05, 0.1],
     "power": [0.8, 0.9, 1.0, 1.1, 1.2, 1.4],
     "presence": [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9],
 }
