@@ -453,8 +453,18 @@ def compute_vao(depth: Any, camera: Any, settings: Settings | dict | None = None
     if progress is not None:
         progress(1.0)
     seconds["total"] = time.perf_counter() - t_start
-    stats = {
-        "backend": "numpy",
+    stats = make_stats("numpy", w, h, seconds, total_samples, prepass_samples, n_valid, stages,
+                       decisions)
+    return VaoResult(ao, stats)
+
+
+def make_stats(backend: str, w: int, h: int, seconds: dict, total_samples: int,
+               prepass_samples: int, n_valid: int, stages: dict, decisions: dict,
+               **extra: Any) -> dict[str, Any]:
+    """The stats dictionary both backends return (docs/DESIGN.md)."""
+    return {
+        "backend": backend,
+        **extra,
         "width": w,
         "height": h,
         "seconds": seconds,
@@ -465,7 +475,6 @@ def compute_vao(depth: Any, camera: Any, settings: Settings | dict | None = None
         "stages": stages,
         "decisions": decisions,
     }
-    return VaoResult(ao, stats)
 
 
 def apply_vao(color: Any, ao: np.ndarray, settings: Settings | None = None) -> np.ndarray:

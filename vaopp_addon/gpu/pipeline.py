@@ -376,18 +376,6 @@ def compute_vao_gpu(depth: Any, camera: Any, settings: Settings | dict | None = 
     if progress is not None:
         progress(1.0)
     seconds["total"] = time.perf_counter() - t_start
-    stats = {
-        "backend": "gpu",
-        "gpu_renderer": renderer(),
-        "gpu_mode": mode,
-        "width": w,
-        "height": h,
-        "seconds": seconds,
-        "samples_per_pixel": total_samples / float(w * h),
-        "samples_per_valid_pixel": total_samples / float(max(n_valid, 1)),
-        "prepass_samples_per_pixel": prepass_samples / float(w * h),
-        "valid_pixels": n_valid,
-        "stages": stages,
-        "decisions": decisions,
-    }
+    stats = CP.make_stats("gpu", w, h, seconds, total_samples, prepass_samples, n_valid, stages,
+                          decisions, gpu_renderer=renderer(), gpu_mode=mode)
     return CP.VaoResult(np.ascontiguousarray(ao, dtype=F32), stats)
