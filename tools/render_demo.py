@@ -38,6 +38,9 @@ def _args(argv):
     ap.add_argument("--quality", type=int, default=16, choices=(2, 4, 8, 16, 32, 64),
                     help="VAO++ quality (samples per pixel)")
     ap.add_argument("--out", default=str(ROOT / "out"), help="output folder (default out/)")
+    ap.add_argument("--no-match-cycles", dest="match_cycles", action="store_false",
+                    help="keep the schema's default look instead of matching the scene's Cycles "
+                         "AO distance (the add-on's Match Cycles button)")
     return ap.parse_args(argv)
 
 
@@ -127,6 +130,9 @@ def main(argv=None) -> int:
         vl = scene.view_layers[0]
         vl.vaopp.enabled = True  # also turns on the Depth and Normal passes
         scene.vaopp.quality = str(args.quality)
+        if args.match_cycles:  # the View Layer panel's "Match Cycles AO Distance" button
+            with bpy.context.temp_override(scene=scene, view_layer=vl):
+                bpy.ops.vaopp.match_cycles()
         ims = scene.render.image_settings
         if hasattr(ims, "media_type"):
             ims.media_type = "MULTI_LAYER_IMAGE"
@@ -137,7 +143,8 @@ def main(argv=None) -> int:
         scene.render.filepath = str(out_dir / args.scene)
         scene.render.use_file_extension = True
         print(f"render_demo: {args.scene} at {w}x{h}, Cycles {args.samples} samples, "
-              f"VAO++ quality {args.quality} (Blender {bpy.app.version_string})", flush=True)
+              f"VAO++ quality {args.quality}, radius {vl.vaopp.radius:.3g} "
+              f"(Blender {bpy.app.version_string})", flush=True)
         t0 = time.perf_counter()
         with bpy.context.temp_override(scene=scene):
             bpy.ops.render.render(write_still=True, scene=scene.name)
