@@ -693,7 +693,13 @@ def run(argv=None) -> int:
             r, s = compare_scene(bpy, scene, label, distance, args, Path(tmp), out, log, gpu)
             rows += r
             summary.update(s)
-    meta = {"machine": _machine(), "blender": bpy.app.version_string, "size": args.size,
+    renderer = ""
+    if gpu[0] is not None:
+        from vaopp_addon.gpu.context import renderer as gpu_renderer
+
+        renderer = gpu_renderer()
+    machine = _machine() + (f"; GPU path on {renderer}" if renderer else "")
+    meta = {"machine": machine, "blender": bpy.app.version_string, "size": args.size,
             "gt_samples": args.gt_samples, "cycles_samples": args.cycles_samples,
             "eevee_samples": args.eevee_samples if args.eevee else None,
             "gpu": gpu[1] or "used"}
@@ -710,7 +716,7 @@ def _machine() -> str:
             if line.startswith("model name"):
                 cpu = line.split(":", 1)[1].strip()
                 break
-    return f"{cpu}, {os.cpu_count()} cores, no GPU (Cycles on CPU, EEVEE/GPU path on llvmpipe)"
+    return f"{cpu}, {os.cpu_count()} cores (Cycles on the CPU)"
 
 
 def main(argv=None) -> int:

@@ -8,7 +8,9 @@ fitted at the default quality (Settings(), numpy) by an exhaustive search over t
 Objective (the issue's goal): the worst ratio VAO++ RMSE / EEVEE RMSE over the scenes, and the
 mean RMSE to break ties (scenes without an EEVEE reference count by RMSE only).
 
-    .venv/bin/python tools/fit_match_cycles.py out/compare_test [out/compare_full ...] [--cv]
+    .venv/bin/python tools/fit_match_cycles.py out/compare_test [out/compare_full] [--near] [--cv]
+
+The committed constants came from ``--near`` on a test-size and a full-size comparison folder.
 """
 
 from __future__ import annotations
