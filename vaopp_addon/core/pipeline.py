@@ -23,7 +23,7 @@ from .samples import rotated_sets
 from .settings import Settings
 
 F32 = np.float32
-CHUNK = 32768  # pixels per work item: large enough to amortise numpy's per-call overhead
+CHUNK = 131072  # pixels per work item: measured best of 8k..1M (numpy per-call overhead vs cache)
 CULL_BLOCK = 8  # pre-pass resolution (1/8), reduced once more to 1/16 (the paper's layout)
 CULL_SAMPLES = 8  # the pre-pass quality (paper: "8 samples")
 CULL_OPEN = 1.0 - 1e-5  # a pre-pass pixel with visibility above this saw no occlusion at all
@@ -90,28 +90,17 @@ class _Frame:
     cy: float
     ortho: bool
     dpad: np.ndarray  # (H+2)*(W+2) flattened read depth
-    rxpad: np.ndarray  # W+2 ray x slopes per padded column
-    rypad: np.ndarray  # H+2 ray y slopes per padded row
-    gpad: np.ndarray  # (H+2)*(W+2) 1/|(rx, ry, 1)| per padded pixel
     c: np.ndarray  # N x 3 sphere centres (valid pixels, compacted)
     rs: np.ndarray  # N sphere radii
     depth_range_check: bool
     thickness: float
 
 
-def _make_frame(depth, valid, pos_c, nrm_c, camera, s: Settings) -> _Frame:
+def _make_frame(depth, valid, c, rs, camera, s: Settings) -> _Frame:
     h, w = depth.shape
     fx, fy, cx, cy = camera.intrinsics(w, h)
-    ortho = camera.is_ortho
     dpad = K.read_depth_buffer(depth, valid, s.offscreen)
-    j = np.arange(w + 2, dtype=np.float64)
-    i = np.arange(h + 2, dtype=np.float64)
-    rxpad = ((j - 0.5 - cx) / fx).astype(F32)
-    rypad = ((cy - (i - 0.5)) / fy).astype(F32)
-    gpad = F32(1) / np.sqrt(F32(1) + rypad[:, None] ** 2 + rxpad[None, :] ** 2)
-    max_px = s.max_radius_fraction * h
-    c, rs = K.tangent_sphere(pos_c, nrm_c, s.radius, fy, max_px, ortho)
-    return _Frame(w, h, fx, fy, cx, cy, ortho, dpad.ravel(), rxpad, rypad, gpad.ravel(), c, rs,
+    return _Frame(w, h, fx, fy, cx, cy, camera.is_ortho, dpad.ravel(), c, rs,
                   s.depth_range_check, s.thickness)
 
 
@@ -332,18 +321,27 @@ def compute_vao(depth: Any, camera: Any, settings: Settings | dict | None = None
                         rec_cache.append(rec.reshape(-1, 3)[flat])
                     return rec_cache[0]
 
+            fx, fy, _, _ = camera.intrinsics(w, h)
+            max_px = s.max_radius_fraction * h
+            min_px = s.adaptive_min_fraction * h
+
             def prepare(lo: int, hi: int):
                 f = flat[lo:hi]
                 p = view_positions_at(depth_flat[f], rows[lo:hi], cols[lo:hi], w, h, camera)
                 nv = normals_to_view(normal_flat[f], camera) if normal_flat is not None else None
                 nrm, bad = K.prepare_normals(nv, p, camera.is_ortho,
                                              lambda: reconstruct_all()[lo:hi])
-                return p, nrm, bad
+                c, rs = K.tangent_sphere(p, nrm, s.radius, fy, max_px, camera.is_ortho)
+                r_px = K.projected_radius_px(c[:, 2], rs, min(fx, fy), camera.is_ortho)
+                cnt = (K.adaptive_sample_count(r_px, s.quality, min_px) if s.adaptive
+                       else np.full(len(f), s.quality, np.int32))
+                return c, rs, r_px, cnt, bad
 
             parts = _parallel_ranges(pool, n_valid, prepare)
-            pos_c = np.concatenate([q[0] for q in parts])
-            nrm_c = np.concatenate([q[1] for q in parts])
-            n_rec = sum(q[2] for q in parts)
+            c_all, rs_all, r_px, counts = (np.concatenate([q[i] for q in parts])
+                                           for i in range(4))
+            n_rec = sum(q[4] for q in parts)
+            del parts
             stages["normals_reconstructed"] = n_rec > 0
             decisions["normals"] = ("reconstructed from depth" if normal is None else
                                     f"from the Normal pass ({n_rec} pixels reconstructed)")
@@ -351,10 +349,8 @@ def compute_vao(depth: Any, camera: Any, settings: Settings | dict | None = None
 
             index_of = np.full((h, w), -1, np.int64)
             index_of.ravel()[flat] = np.arange(n_valid)
-            fr = _make_frame(depth, valid, pos_c, nrm_c, camera, s)
-            del pos_c, nrm_c
-            fx, fy = fr.fx, fr.fy
-            r_px = K.projected_radius_px(fr.c[:, 2], fr.rs, min(fx, fy), fr.ortho)
+            fr = _make_frame(depth, valid, c_all, rs_all, camera, s)
+            del c_all, rs_all
             cutoff = max(s.min_radius_px, K.MIN_RADIUS_FLOOR_PX)
             active = r_px >= cutoff
             decisions["subpixel_cutoff"] = f"{int((~active).sum())} pixels below {cutoff:g} px"
@@ -383,10 +379,6 @@ def compute_vao(depth: Any, camera: Any, settings: Settings | dict | None = None
                 t0 = lap("cull", t0)
 
             # Sample counts: adaptive from the projected disc, careful culling's small set.
-            if s.adaptive:
-                counts = K.adaptive_sample_count(r_px, s.quality, s.adaptive_min_fraction * h)
-            else:
-                counts = np.full(n_valid, s.quality, np.int32)
             stages["adaptive"] = bool(s.adaptive)
             if culling == "CAREFUL":
                 counts = np.where(culled_c, np.minimum(counts, s.culling_samples), counts)

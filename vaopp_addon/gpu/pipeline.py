@@ -62,7 +62,7 @@ def sample_table() -> np.ndarray:
 
 def ray_table(w: int, h: int, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
     """1 x (max(W, H) + 2) x 2: r = rxpad (padded columns), g = rypad (padded rows), computed
-    exactly as pipeline._make_frame and camera.view_positions do (float64, rounded once)."""
+    exactly as camera.view_positions(_at) do (float64, rounded once)."""
     n = max(w, h) + 2
     out = np.zeros((1, n, 2), F32)
     j = np.arange(w + 2, dtype=np.float64)
