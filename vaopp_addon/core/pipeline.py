@@ -199,9 +199,10 @@ def _run_groups(fr: _Frame, items: np.ndarray, classes: np.ndarray, counts: np.n
     return out
 
 
-def _parallel_ranges(pool: ThreadPoolExecutor, n: int, fn, min_size: int = 65536) -> list:
-    """fn(lo, hi) over consecutive ranges of 0..n on the pool, results in order."""
-    k = max(1, min(pool._max_workers * 2, n // min_size))
+def _parallel_ranges(pool: ThreadPoolExecutor, n: int, fn, size: int = CHUNK) -> list:
+    """fn(lo, hi) over consecutive ranges of about `size` in 0..n on the pool, in order
+    (cache-sized ranges: the N x 3 temporaries of a larger range spill out of cache)."""
+    k = max(1, -(-n // size))
     bounds = [n * i // k for i in range(k + 1)]
     return list(pool.map(fn, bounds[:-1], bounds[1:]))
 
