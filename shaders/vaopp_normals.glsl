@@ -70,7 +70,11 @@ vec3 prepare_normals(ivec2 px, float z0, vec3 p0, vec3 view)
                  -(nw.x * P.r02 + nw.y * P.r12 + nw.z * P.r22));
   float ln = sqrt(nv.x * nv.x + nv.y * nv.y + nv.z * nv.z);
   if (is_finite(ln) && ln > 1e-3) {
-    return orient_normals(nv / ln, view);
+    // As numpy: one factor +-1/|n| normalises and orients (the facing test needs only the sign
+    // of n . p, or n.z for ortho).
+    float scale = 1.0 / ln;
+    float facing = IS_ORTHO ? nv.z : nv.x * p0.x + nv.y * p0.y + nv.z * p0.z;
+    return nv * (facing > 0.0 ? -scale : scale);
   }
   return orient_normals(reconstruct_normals(px, z0, p0, view), view);
 #else
