@@ -93,6 +93,26 @@ def test_parity_scenes(scene_fn, feat, quality):
         assert_parity(depth, cam, s)  # normals reconstructed from depth
 
 
+@pytest.mark.skipif(not OK or "llvmpipe" not in REASON, reason="exactness holds on llvmpipe")
+@pytest.mark.parametrize("feat", list(FEATURES))
+def test_llvmpipe_is_bit_identical(feat):
+    # On llvmpipe (no fused multiply-adds) the mirrored math must match numpy to the bit: any
+    # difference means the GLSL and numpy functions drifted apart.
+    for scene_fn in (crease, boxes):
+        scene, cam = scene_fn()
+        depth, nrm = scene.render(cam)
+        s = Settings(radius=0.8, **FEATURES[feat])
+        for normal in (nrm, None):
+            ref = compute_vao(depth, cam, s, normal=normal)
+            got = compute_gpu(depth, cam, s, normal=normal)
+            if s.power != 1:
+                # GLSL's pow is exp2(y * log2(x)), not correctly rounded as numpy's x ** 2:
+                # the one place the two may differ in the last bits.
+                assert np.abs(ref.ao - got.ao).max() <= 1e-6
+            else:
+                assert np.array_equal(ref.ao, got.ao), (feat, np.abs(ref.ao - got.ao).max())
+
+
 @pytest.mark.parametrize("feat", ["default", "plain", "greedy_basic"])
 def test_parity_ortho(feat):
     scene, cam = crease("ORTHO")
