@@ -199,6 +199,11 @@ def _run_groups(fr: _Frame, items: np.ndarray, classes: np.ndarray, counts: np.n
     return out
 
 
+def _workers() -> int:
+    """Threads for the pool (numpy releases the GIL inside its loops)."""
+    return max(1, min(os.cpu_count() or 1, 8))
+
+
 def _parallel_ranges(pool: ThreadPoolExecutor, n: int, fn, size: int = CHUNK) -> list:
     """fn(lo, hi) over consecutive ranges of about `size` in 0..n on the pool, in order
     (cache-sized ranges: the N x 3 temporaries of a larger range spill out of cache)."""
@@ -210,7 +215,7 @@ def _parallel_ranges(pool: ThreadPoolExecutor, n: int, fn, size: int = CHUNK) ->
 def _parallel_bands(pool: ThreadPoolExecutor, h: int, halo: int, fn, min_rows: int = 64):
     """fn(r0, r1, lo, hi) -> rows lo..hi of the result, computed from rows r0..r1 (the band plus
     `halo` rows each side); bands run on the pool and are stacked. Identical to one band."""
-    k = max(1, min(pool._max_workers * 2, h // min_rows))
+    k = max(1, min(_workers() * 2, h // min_rows))
     bounds = [h * i // k for i in range(k + 1)]
     jobs = [(max(0, lo - halo), min(h, hi + halo), lo, hi)
             for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
@@ -304,7 +309,7 @@ def compute_vao(depth: Any, camera: Any, settings: Settings | dict | None = None
     prepass_samples = 0
     t0 = lap("prepare", t0)
 
-    with ThreadPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, 8))) as pool:
+    with ThreadPoolExecutor(max_workers=_workers()) as pool:
         if n_valid and s.intensity > 0:
             flat = np.flatnonzero(valid)
             rows, cols = np.divmod(flat, w)
